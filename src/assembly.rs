@@ -1,0 +1,195 @@
+//! DoF numbering and the global sparse system.
+//!
+//! * [`DofMap`]: global dof `2·(ply·n_nodes + node) + component`, then ghost dofs appended by
+//!   augmentation; each dof is free (with an index into the reduced system) or prescribed
+//!   (`u = factor · U`, factor 0 for a symmetry plane, 1 on the loaded end).
+//! * [`SparsePattern`]: the CSC pattern of the free × free tangent, built once per dof topology
+//!   from the element dof lists (both triangles kept, so LU can read it too), plus
+//!   [`SparsePattern::slots`], which maps an element's local (a, b) entries to value indices so that
+//!   every Newton iteration scatters element matrices straight into the value array.
+
+/// Marker for a prescribed dof in `free_index`, or a skipped slot.
+pub const NONE: u32 = u32::MAX;
+
+/// The dof map: free numbering and prescribed values.
+#[derive(Clone, Debug, Default)]
+pub struct DofMap {
+    /// Total number of dofs (physical + ghost).
+    pub n_dofs: usize,
+    /// Reduced index of each dof, or [`NONE`] for a prescribed dof.
+    pub free_index: Vec<u32>,
+    /// Number of free dofs.
+    pub n_free: usize,
+    /// Prescribed dofs and the factor multiplying the applied displacement U.
+    pub prescribed: Vec<(usize, f64)>,
+}
+
+impl DofMap {
+    /// Builds the map from the total count and the prescribed dofs (duplicates: the last wins).
+    pub fn new(n_dofs: usize, prescribed: &[(usize, f64)]) -> Self {
+        let mut factor = vec![None; n_dofs];
+        for &(d, f) in prescribed {
+            factor[d] = Some(f);
+        }
+        let mut free_index = vec![NONE; n_dofs];
+        let mut n_free = 0;
+        let mut pres = Vec::new();
+        for (d, f) in factor.iter().enumerate() {
+            match f {
+                None => {
+                    free_index[d] = n_free as u32;
+                    n_free += 1;
+                }
+                Some(f) => pres.push((d, *f)),
+            }
+        }
+        Self {
+            n_dofs,
+            free_index,
+            n_free,
+            prescribed: pres,
+        }
+    }
+}
+
+/// CSC pattern of the reduced (free × free) tangent.
+#[derive(Clone, Debug, Default)]
+pub struct SparsePattern {
+    /// Order.
+    pub n: usize,
+    /// Column pointers (n + 1).
+    pub col_ptr: Vec<usize>,
+    /// Row indices, sorted within each column.
+    pub row_idx: Vec<usize>,
+}
+
+impl SparsePattern {
+    /// Pattern of the union of the element dof lists (global dofs mapped through `map`).
+    pub fn build<'a>(map: &DofMap, elements: impl Iterator<Item = &'a [usize]>) -> Self {
+        let n = map.n_free;
+        let mut cols: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for dofs in elements {
+            for &dj in dofs {
+                let j = map.free_index[dj];
+                if j == NONE {
+                    continue;
+                }
+                let col = &mut cols[j as usize];
+                for &di in dofs {
+                    let i = map.free_index[di];
+                    if i != NONE {
+                        col.push(i);
+                    }
+                }
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        col_ptr.push(0);
+        let mut row_idx = Vec::new();
+        for (j, col) in cols.iter_mut().enumerate() {
+            col.push(j as u32); // keep the diagonal even for an isolated dof
+            col.sort_unstable();
+            col.dedup();
+            row_idx.extend(col.iter().map(|&i| i as usize));
+            col_ptr.push(row_idx.len());
+        }
+        Self {
+            n,
+            col_ptr,
+            row_idx,
+        }
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Value index of entry (row, col), if stored.
+    pub fn find(&self, row: usize, col: usize) -> Option<usize> {
+        let (s, e) = (self.col_ptr[col], self.col_ptr[col + 1]);
+        self.row_idx[s..e].binary_search(&row).ok().map(|k| s + k)
+    }
+
+    /// Slots of an element: for local entry (a, b) (row-major, `a·n + b`), the value index of
+    /// (free(a), free(b)), or [`NONE`] when either dof is prescribed. Written into `out`.
+    pub fn slots(&self, map: &DofMap, dofs: &[usize], out: &mut Vec<u32>) {
+        out.clear();
+        for &da in dofs {
+            let i = map.free_index[da];
+            for &db in dofs {
+                let j = map.free_index[db];
+                if i == NONE || j == NONE {
+                    out.push(NONE);
+                } else {
+                    out.push(
+                        self.find(i as usize, j as usize)
+                            .expect("pattern holds every element entry")
+                            as u32,
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Scatters one element's matrix and force: `values[slot] += k`, `force[dof] += f`, and for the
+/// tangent predictor `rhs[free(a)] -= Σ_b k_ab du_b` over prescribed dofs b with increments `du`.
+#[inline]
+pub fn scatter_element(
+    map: &DofMap,
+    dofs: &[usize],
+    slots: &[u32],
+    k: &[f64],
+    f: &[f64],
+    values: &mut [f64],
+    force: &mut [f64],
+    predictor: Option<(&[f64], &mut [f64])>,
+) {
+    let n = dofs.len();
+    for (s, &slot) in slots.iter().enumerate() {
+        if slot != NONE {
+            values[slot as usize] += k[s];
+        }
+    }
+    for (a, &d) in dofs.iter().enumerate() {
+        force[d] += f[a];
+    }
+    if let Some((du, rhs)) = predictor {
+        for (b, &db) in dofs.iter().enumerate() {
+            let dub = du[db];
+            if dub == 0.0 || map.free_index[db] != NONE {
+                continue;
+            }
+            for (a, &da) in dofs.iter().enumerate() {
+                let i = map.free_index[da];
+                if i != NONE {
+                    rhs[i as usize] -= k[a * n + b] * dub;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Reference: the assembled pattern must contain exactly the union of element couplings
+    //! (checked entry by entry on a two-element chain) and slots must address them.
+    use super::*;
+
+    #[test]
+    fn pattern_and_slots() {
+        let map = DofMap::new(6, &[(0, 0.0)]);
+        let e1 = [0usize, 1, 2, 3];
+        let e2 = [2usize, 3, 4, 5];
+        let p = SparsePattern::build(&map, [&e1[..], &e2[..]].into_iter());
+        assert_eq!(p.n, 5);
+        // free dofs 1..=5 → 0..=4; dof 1 couples 1,2,3 → rows 0,1,2
+        assert_eq!(&p.row_idx[p.col_ptr[0]..p.col_ptr[1]], &[0, 1, 2]);
+        assert_eq!(&p.row_idx[p.col_ptr[4]..p.col_ptr[5]], &[1, 2, 3, 4]);
+        let mut s = Vec::new();
+        p.slots(&map, &e1, &mut s);
+        assert_eq!(s[0], NONE);
+        assert_eq!(s[5] as usize, p.find(0, 0).unwrap());
+    }
+}

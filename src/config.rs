@@ -1,0 +1,826 @@
+//! Case configuration: plain serde data read from one TOML file per case, validated once on load.
+//!
+//! Every field carries its unit in its doc comment and has a default where a sensible one exists.
+//! [`CaseConfig::load`] parses the file (unknown keys are errors), merges material cards named in
+//! `material_files`, and validates every value; a failure is a [`ConfigError`] that names the file,
+//! the field, the offending value and the allowed range.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A configuration error: the file, the field (dotted path), the value and what is allowed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{file}: cannot read the file: {message}")]
+    Io {
+        /// File that failed.
+        file: PathBuf,
+        /// OS message.
+        message: String,
+    },
+    /// The TOML did not parse or did not match the schema (unknown key, wrong type, ...).
+    #[error("{file}: {message}")]
+    Parse {
+        /// File that failed.
+        file: PathBuf,
+        /// Parser message (names the key and the line).
+        message: String,
+    },
+    /// A value is outside its allowed range.
+    #[error("{file}: field `{field}` = {value} is invalid: allowed {allowed}")]
+    Invalid {
+        /// File that holds the value.
+        file: PathBuf,
+        /// Dotted path of the field, e.g. `plies[0].thickness`.
+        field: String,
+        /// The value as written.
+        value: String,
+        /// The allowed range or set.
+        allowed: String,
+    },
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// Geometry of the specimen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum GeometryConfig {
+    /// Double-notched tension quarter model (DESIGN.md section 4).
+    Dnt {
+        /// Specimen width W (mm).
+        width: f64,
+        /// Specimen length L between loaded ends (mm).
+        length: f64,
+        /// Notch depth a from each edge (mm), 0 < a < W/2.
+        notch_depth: f64,
+        /// Included angle of the V-notch (degrees), in (0, 180).
+        #[serde(default = "default_notch_angle")]
+        notch_angle_deg: f64,
+    },
+    /// Unnotched rectangular strip [0, length] x [0, width] (modelled whole, no symmetry).
+    Strip {
+        /// Length along the load (mm).
+        length: f64,
+        /// Width across the load (mm).
+        width: f64,
+    },
+}
+
+fn default_notch_angle() -> f64 {
+    60.0
+}
+
+/// Mesh controls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshConfig {
+    /// Element size le in the refined zone (mm); for strips the uniform target size.
+    pub element_size: f64,
+    /// DNT: length along x of the uniform refined zone from the notch plane (mm). Default 20.
+    #[serde(default = "default_refine_length")]
+    pub refine_length: f64,
+    /// DNT: depth of the refined band below the notch tip (mm). Default 2.
+    #[serde(default = "default_refine_below")]
+    pub refine_below: f64,
+    /// DNT: geometric growth ratio of element sizes outside the refined zone (-), >= 1. Default 1.15.
+    #[serde(default = "default_growth")]
+    pub growth: f64,
+    /// DNT: largest element size outside the refined zone (mm). Default 1.
+    #[serde(default = "default_max_size")]
+    pub max_size: f64,
+    /// Strip: elements along x (overrides element_size).
+    #[serde(default)]
+    pub nx: Option<usize>,
+    /// Strip: elements along y (overrides element_size).
+    #[serde(default)]
+    pub ny: Option<usize>,
+}
+
+fn default_refine_length() -> f64 {
+    20.0
+}
+fn default_refine_below() -> f64 {
+    2.0
+}
+fn default_growth() -> f64 {
+    1.15
+}
+fn default_max_size() -> f64 {
+    1.0
+}
+
+/// Ramberg–Osgood shear nonlinearity of a material (DESIGN.md 3.4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShearNonlinearityConfig {
+    /// Reference shear stress τ0 (MPa), > 0.
+    pub tau0: f64,
+    /// Coefficient α (-), >= 0.
+    pub alpha: f64,
+    /// Exponent n (-), >= 1.
+    pub n: f64,
+}
+
+/// Fibre rupture of a material (DESIGN.md 3.5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FibreRuptureConfig {
+    /// Fibre-direction failure strain εf (-), in (0, 1).
+    pub strain: f64,
+}
+
+/// Cohesive parameters (Yang & Cox mode-separated law, DESIGN.md 3.1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CohesiveConfig {
+    /// Mode I toughness GIc (N/mm), > 0.
+    pub g_ic: f64,
+    /// Mode I strength σ̂n (MPa), > 0.
+    pub sigma_n: f64,
+    /// Mode II toughness GIIc (N/mm), > 0.
+    pub g_iic: f64,
+    /// Mode II strength τ̂s (MPa), > 0.
+    pub tau_s: f64,
+    /// Mode III toughness GIIIc (N/mm), > 0. Default: GIIc.
+    #[serde(default)]
+    pub g_iiic: Option<f64>,
+    /// Mode III strength τ̂t (MPa), > 0. Default: τ̂s.
+    #[serde(default)]
+    pub tau_t: Option<f64>,
+    /// Plateau length δ2 − δ1 of the trapezoidal law (mm), >= 0. Default 0 (triangle).
+    #[serde(default)]
+    pub plateau: f64,
+}
+
+impl CohesiveConfig {
+    /// Mode III toughness (N/mm), defaulting to mode II.
+    pub fn g_iiic(&self) -> f64 {
+        self.g_iiic.unwrap_or(self.g_iic)
+    }
+    /// Mode III strength (MPa), defaulting to mode II.
+    pub fn tau_t(&self) -> f64 {
+        self.tau_t.unwrap_or(self.tau_s)
+    }
+}
+
+/// A transversely isotropic ply material.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialConfig {
+    /// Fibre-direction modulus E1 (MPa).
+    pub e1: f64,
+    /// Transverse modulus E2 = E3 (MPa).
+    pub e2: f64,
+    /// Major Poisson ratio ν12 = ν13 (-).
+    pub nu12: f64,
+    /// Transverse Poisson ratio ν23 (-). Default 0.3.
+    #[serde(default = "default_nu23")]
+    pub nu23: f64,
+    /// In-plane shear modulus G12 = G13 (MPa).
+    pub g12: f64,
+    /// Ramberg–Osgood in-plane shear nonlinearity; absent = linear shear.
+    #[serde(default)]
+    pub shear_nonlinearity: Option<ShearNonlinearityConfig>,
+    /// Fibre rupture; absent = no rupture.
+    #[serde(default)]
+    pub fibre_rupture: Option<FibreRuptureConfig>,
+    /// Cohesive law for intra-ply cracks and the interfaces it bounds.
+    #[serde(default)]
+    pub cohesive: Option<CohesiveConfig>,
+}
+
+fn default_nu23() -> f64 {
+    0.3
+}
+
+impl MaterialConfig {
+    /// Out-of-plane shear modulus across the fibres, G23 = E2 / (2 (1 + ν23)) (MPa).
+    pub fn g23(&self) -> f64 {
+        self.e2 / (2.0 * (1.0 + self.nu23))
+    }
+}
+
+/// One ply of the modelled stack, listed from the top (ply 0) down.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlyConfig {
+    /// Fibre angle θ from the global x axis (degrees).
+    pub angle_deg: f64,
+    /// Thickness (mm), > 0.
+    pub thickness: f64,
+    /// Name of the material (a key of `materials`).
+    pub material: String,
+    /// Allow intra-ply cracks in this ply (A-FEM). Default true.
+    #[serde(default = "default_true")]
+    pub cracking: bool,
+}
+
+/// Interfaces between consecutive plies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct InterfaceConfig {
+    /// Initial shear stiffness K (N/mm³) for both sliding directions; default: the physical
+    /// through-thickness shear stiffness K = 3 / (t_a/G_a + t_b/G_b) (DESIGN.md 2.2).
+    #[serde(default)]
+    pub stiffness: Option<f64>,
+    /// Cohesive parameters of the interfaces; default: those of the upper ply's material.
+    #[serde(default)]
+    pub cohesive: Option<CohesiveConfig>,
+}
+
+/// Which damage mechanisms run (DESIGN.md 3.6). Each defaults to on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MechanismsConfig {
+    /// Delaminating interfaces (false: linear elastic interfaces).
+    #[serde(default = "default_true")]
+    pub delamination: bool,
+    /// Intra-ply cracking anywhere (A-FEM); per-ply switch in `plies[].cracking`.
+    #[serde(default = "default_true")]
+    pub intra_ply_cracking: bool,
+    /// Ramberg–Osgood shear nonlinearity (false: linear shear).
+    #[serde(default = "default_true")]
+    pub shear_nonlinearity: bool,
+    /// Fibre rupture.
+    #[serde(default = "default_true")]
+    pub fibre_rupture: bool,
+}
+
+impl Default for MechanismsConfig {
+    fn default() -> Self {
+        Self {
+            delamination: true,
+            intra_ply_cracking: true,
+            shear_nonlinearity: true,
+            fibre_rupture: true,
+        }
+    }
+}
+
+/// Boundary conditions of a strip (the DNT quarter model's are fixed by its symmetry).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundaryConfig {
+    /// Plies (indices into `plies`) that receive the prescribed end displacement; default all.
+    #[serde(default)]
+    pub loaded_plies: Option<Vec<usize>>,
+    /// Strip: treat y = 0 as a symmetry plane (u_y = 0 there). Default false: the strip is
+    /// modelled whole and only u_y at the node (0, 0) is fixed.
+    #[serde(default)]
+    pub y_symmetry: bool,
+    /// Strip: suppress the transverse displacement everywhere (a 1-D model along the load, used by
+    /// the shear-lag checks). Default false.
+    #[serde(default)]
+    pub fix_uy_everywhere: bool,
+    /// Strip: load axis, "x" (default: u_x = 0 on x = 0, u_x = U on x = length) or "y" (u_y = 0 on
+    /// y = 0, u_y = U on y = width; the same strip rotated by 90°).
+    #[serde(default)]
+    pub load_axis: LoadAxis,
+}
+
+/// Axis of the prescribed end displacement of a strip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LoadAxis {
+    /// Load along x.
+    #[default]
+    X,
+    /// Load along y.
+    Y,
+}
+
+impl Default for BoundaryConfig {
+    fn default() -> Self {
+        Self {
+            loaded_plies: None,
+            y_symmetry: false,
+            fix_uy_everywhere: false,
+            load_axis: LoadAxis::X,
+        }
+    }
+}
+
+/// Displacement-controlled loading.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadConfig {
+    /// Largest applied end displacement U_max (mm), > 0.
+    pub max_displacement: f64,
+    /// Number of equal increments to U_max at the initial step size (-), >= 1.
+    #[serde(default = "default_increments")]
+    pub increments: usize,
+    /// Smallest increment as a fraction of the initial one before giving up (-). Default 1/64.
+    #[serde(default = "default_min_fraction")]
+    pub min_increment_fraction: f64,
+    /// Largest increment as a multiple of the initial one (-). Default 1.
+    #[serde(default = "default_max_factor")]
+    pub max_increment_factor: f64,
+    /// Stop when the load falls below this fraction of the peak (-), in (0, 1). Default 0.5.
+    #[serde(default = "default_drop")]
+    pub stop_load_fraction: f64,
+}
+
+fn default_increments() -> usize {
+    20
+}
+fn default_min_fraction() -> f64 {
+    1.0 / 64.0
+}
+fn default_max_factor() -> f64 {
+    1.0
+}
+fn default_drop() -> f64 {
+    0.5
+}
+
+/// Newton–Raphson controls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
+    /// Residual tolerance relative to the reaction force (-). Default 1e-6.
+    #[serde(default = "default_rtol")]
+    pub residual_tolerance: f64,
+    /// Energy-norm tolerance |δu·r| relative to the first iteration's (-). Default 1e-10.
+    #[serde(default = "default_etol")]
+    pub energy_tolerance: f64,
+    /// Largest number of Newton iterations per attempt (-). Default 25.
+    #[serde(default = "default_max_iter")]
+    pub max_iterations: usize,
+    /// Increments converging in at most this many iterations let the step grow (-). Default 4.
+    #[serde(default = "default_easy")]
+    pub easy_iterations: usize,
+    /// Line search on/off. Default true.
+    #[serde(default = "default_true")]
+    pub line_search: bool,
+    /// Largest number of damage/re-equilibration rounds at one load level (-). Default 50.
+    #[serde(default = "default_rounds")]
+    pub max_damage_rounds: usize,
+}
+
+fn default_rtol() -> f64 {
+    1e-6
+}
+fn default_etol() -> f64 {
+    1e-10
+}
+fn default_max_iter() -> usize {
+    25
+}
+fn default_easy() -> usize {
+    4
+}
+fn default_rounds() -> usize {
+    50
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        Self {
+            residual_tolerance: default_rtol(),
+            energy_tolerance: default_etol(),
+            max_iterations: default_max_iter(),
+            easy_iterations: default_easy(),
+            line_search: true,
+            max_damage_rounds: default_rounds(),
+        }
+    }
+}
+
+/// Outputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputConfig {
+    /// Write the Rerun recording `<name>.rrd` (needs the `rerun` cargo feature). Default true.
+    #[serde(default = "default_true")]
+    pub rerun: bool,
+    /// Magnification of displacements in the logged deformed meshes (-). Default 10.
+    #[serde(default = "default_scale")]
+    pub deformation_scale: f64,
+    /// Gauge (reference) point x position (mm); the gauge displacement is twice its u_x.
+    /// Default: the loaded end, so the gauge displacement equals 2U.
+    #[serde(default)]
+    pub gauge_x: Option<f64>,
+    /// Gauge point y position (mm). Default 0 (the specimen's centre line).
+    #[serde(default)]
+    pub gauge_y: f64,
+}
+
+fn default_scale() -> f64 {
+    10.0
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        Self {
+            rerun: true,
+            deformation_scale: default_scale(),
+            gauge_x: None,
+            gauge_y: 0.0,
+        }
+    }
+}
+
+/// One case, as written in its TOML file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseConfig {
+    /// Case name; names the output folder and the recording.
+    pub name: String,
+    /// Material card files (TOML, one `[NAME]` table per material) relative to this file.
+    #[serde(default)]
+    pub material_files: Vec<String>,
+    /// Inline materials by name (override cards of the same name).
+    #[serde(default)]
+    pub materials: BTreeMap<String, MaterialConfig>,
+    /// Specimen geometry.
+    pub geometry: GeometryConfig,
+    /// Mesh controls.
+    pub mesh: MeshConfig,
+    /// The modelled plies, top down.
+    pub plies: Vec<PlyConfig>,
+    /// Interfaces.
+    #[serde(default)]
+    pub interface: InterfaceConfig,
+    /// Mechanism switches.
+    #[serde(default)]
+    pub mechanisms: MechanismsConfig,
+    /// Boundary conditions (strips).
+    #[serde(default)]
+    pub boundary: BoundaryConfig,
+    /// Loading.
+    pub load: LoadConfig,
+    /// Newton solver.
+    #[serde(default)]
+    pub solver: SolverConfig,
+    /// Outputs.
+    #[serde(default)]
+    pub output: OutputConfig,
+    /// The file this case was read from (set by `load`).
+    #[serde(skip)]
+    pub source: PathBuf,
+}
+
+/// Validation context: the file and a collector of the first error.
+struct Check<'a> {
+    file: &'a Path,
+}
+
+impl Check<'_> {
+    fn range(
+        &self,
+        field: &str,
+        v: f64,
+        lo: f64,
+        hi: f64,
+        lo_open: bool,
+        hi_open: bool,
+    ) -> Result<(), ConfigError> {
+        let ok = v.is_finite()
+            && (if lo_open { v > lo } else { v >= lo })
+            && (if hi_open { v < hi } else { v <= hi });
+        if ok {
+            Ok(())
+        } else {
+            let l = if lo_open { "(" } else { "[" };
+            let h = if hi_open { ")" } else { "]" };
+            let fmt = |x: f64| {
+                if x.is_infinite() {
+                    if x > 0.0 {
+                        "inf".to_string()
+                    } else {
+                        "-inf".to_string()
+                    }
+                } else {
+                    format!("{x}")
+                }
+            };
+            Err(self.invalid(
+                field,
+                format!("{v}"),
+                format!("{l}{}, {}{h}", fmt(lo), fmt(hi)),
+            ))
+        }
+    }
+    fn positive(&self, field: &str, v: f64) -> Result<(), ConfigError> {
+        self.range(field, v, 0.0, f64::INFINITY, true, true)
+    }
+    fn invalid(&self, field: &str, value: String, allowed: String) -> ConfigError {
+        ConfigError::Invalid {
+            file: self.file.to_path_buf(),
+            field: field.to_string(),
+            value,
+            allowed,
+        }
+    }
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+        file: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+impl CaseConfig {
+    /// Reads, merges and validates a case file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = read(path)?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Parses and validates case text; `path` is used for messages and to resolve material files.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let mut case: CaseConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            file: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        case.source = path.to_path_buf();
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut merged = BTreeMap::new();
+        for f in &case.material_files {
+            let mpath = dir.join(f);
+            let mtext = read(&mpath)?;
+            let card: BTreeMap<String, MaterialConfig> =
+                toml::from_str(&mtext).map_err(|e| ConfigError::Parse {
+                    file: mpath.clone(),
+                    message: e.to_string(),
+                })?;
+            for (name, m) in card {
+                Check { file: &mpath }.material(&name, &m)?;
+                merged.insert(name, m);
+            }
+        }
+        for (k, v) in std::mem::take(&mut case.materials) {
+            merged.insert(k, v);
+        }
+        case.materials = merged;
+        case.validate()?;
+        Ok(case)
+    }
+
+    /// Validates every value; called by `load`.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = Check { file: &self.source };
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-')
+        {
+            return Err(c.invalid(
+                "name",
+                format!("{:?}", self.name),
+                "a non-empty name of letters, digits, '_' or '-'".into(),
+            ));
+        }
+        for (name, m) in &self.materials {
+            c.material(name, m)?;
+        }
+        match &self.geometry {
+            GeometryConfig::Dnt {
+                width,
+                length,
+                notch_depth,
+                notch_angle_deg,
+            } => {
+                c.positive("geometry.width", *width)?;
+                c.positive("geometry.length", *length)?;
+                c.range(
+                    "geometry.notch_depth",
+                    *notch_depth,
+                    0.0,
+                    width / 2.0,
+                    true,
+                    true,
+                )?;
+                c.range(
+                    "geometry.notch_angle_deg",
+                    *notch_angle_deg,
+                    0.0,
+                    180.0,
+                    true,
+                    true,
+                )?;
+                let flank = notch_depth * (notch_angle_deg.to_radians() / 2.0).tan();
+                c.range(
+                    "mesh.refine_length",
+                    self.mesh.refine_length,
+                    flank * 2.5,
+                    length / 2.0,
+                    false,
+                    false,
+                )?;
+                c.range(
+                    "mesh.refine_below",
+                    self.mesh.refine_below,
+                    0.0,
+                    width / 2.0 - notch_depth,
+                    true,
+                    false,
+                )?;
+            }
+            GeometryConfig::Strip { length, width } => {
+                c.positive("geometry.length", *length)?;
+                c.positive("geometry.width", *width)?;
+            }
+        }
+        c.positive("mesh.element_size", self.mesh.element_size)?;
+        c.range("mesh.growth", self.mesh.growth, 1.0, 3.0, false, false)?;
+        c.range(
+            "mesh.max_size",
+            self.mesh.max_size,
+            self.mesh.element_size,
+            f64::INFINITY,
+            false,
+            true,
+        )?;
+        if let Some(nx) = self.mesh.nx {
+            c.range("mesh.nx", nx as f64, 1.0, 1e6, false, false)?;
+        }
+        if let Some(ny) = self.mesh.ny {
+            c.range("mesh.ny", ny as f64, 1.0, 1e6, false, false)?;
+        }
+        if self.plies.is_empty() {
+            return Err(c.invalid("plies", "[]".into(), "at least one ply".into()));
+        }
+        for (i, p) in self.plies.iter().enumerate() {
+            c.range(
+                &format!("plies[{i}].angle_deg"),
+                p.angle_deg,
+                -180.0,
+                180.0,
+                false,
+                false,
+            )?;
+            c.positive(&format!("plies[{i}].thickness"), p.thickness)?;
+            if !self.materials.contains_key(&p.material) {
+                return Err(c.invalid(
+                    &format!("plies[{i}].material"),
+                    format!("{:?}", p.material),
+                    format!(
+                        "one of the defined materials {:?}",
+                        self.materials.keys().collect::<Vec<_>>()
+                    ),
+                ));
+            }
+        }
+        if let Some(k) = self.interface.stiffness {
+            c.positive("interface.stiffness", k)?;
+        }
+        if let Some(coh) = &self.interface.cohesive {
+            c.cohesive("interface.cohesive", coh)?;
+        }
+        if let Some(lp) = &self.boundary.loaded_plies {
+            for (i, &k) in lp.iter().enumerate() {
+                c.range(
+                    &format!("boundary.loaded_plies[{i}]"),
+                    k as f64,
+                    0.0,
+                    (self.plies.len() - 1) as f64,
+                    false,
+                    false,
+                )?;
+            }
+            if lp.is_empty() {
+                return Err(c.invalid(
+                    "boundary.loaded_plies",
+                    "[]".into(),
+                    "at least one ply index".into(),
+                ));
+            }
+        }
+        c.positive("load.max_displacement", self.load.max_displacement)?;
+        c.range(
+            "load.increments",
+            self.load.increments as f64,
+            1.0,
+            1e7,
+            false,
+            false,
+        )?;
+        c.range(
+            "load.min_increment_fraction",
+            self.load.min_increment_fraction,
+            0.0,
+            1.0,
+            true,
+            false,
+        )?;
+        c.range(
+            "load.max_increment_factor",
+            self.load.max_increment_factor,
+            1.0,
+            1e3,
+            false,
+            false,
+        )?;
+        c.range(
+            "load.stop_load_fraction",
+            self.load.stop_load_fraction,
+            0.0,
+            1.0,
+            true,
+            true,
+        )?;
+        c.range(
+            "solver.residual_tolerance",
+            self.solver.residual_tolerance,
+            0.0,
+            1.0,
+            true,
+            true,
+        )?;
+        c.range(
+            "solver.energy_tolerance",
+            self.solver.energy_tolerance,
+            0.0,
+            1.0,
+            true,
+            true,
+        )?;
+        c.range(
+            "solver.max_iterations",
+            self.solver.max_iterations as f64,
+            1.0,
+            1e4,
+            false,
+            false,
+        )?;
+        c.range(
+            "solver.max_damage_rounds",
+            self.solver.max_damage_rounds as f64,
+            1.0,
+            1e5,
+            false,
+            false,
+        )?;
+        c.range(
+            "output.deformation_scale",
+            self.output.deformation_scale,
+            0.0,
+            1e6,
+            false,
+            false,
+        )?;
+        Ok(())
+    }
+
+    /// Total modelled thickness Σt (mm).
+    pub fn total_thickness(&self) -> f64 {
+        self.plies.iter().map(|p| p.thickness).sum()
+    }
+
+    /// Material of ply `i`.
+    pub fn ply_material(&self, i: usize) -> &MaterialConfig {
+        &self.materials[&self.plies[i].material]
+    }
+}
+
+impl Check<'_> {
+    fn material(&self, name: &str, m: &MaterialConfig) -> Result<(), ConfigError> {
+        let f = |k: &str| format!("materials.{name}.{k}");
+        self.positive(&f("e1"), m.e1)?;
+        self.positive(&f("e2"), m.e2)?;
+        self.positive(&f("g12"), m.g12)?;
+        let lim = (m.e1 / m.e2).sqrt();
+        self.range(&f("nu12"), m.nu12, -lim, lim, true, true)
+            .map_err(|_| self.invalid(&f("nu12"), format!("{}", m.nu12), format!("|nu12| < sqrt(e1/e2) = {lim:.4} (nu12^2 < E1/E2 for a positive-definite stiffness)")))?;
+        self.range(&f("nu23"), m.nu23, -1.0, 1.0, true, true)?;
+        if let Some(ro) = &m.shear_nonlinearity {
+            self.positive(&f("shear_nonlinearity.tau0"), ro.tau0)?;
+            self.range(
+                &f("shear_nonlinearity.alpha"),
+                ro.alpha,
+                0.0,
+                f64::INFINITY,
+                false,
+                true,
+            )?;
+            self.range(&f("shear_nonlinearity.n"), ro.n, 1.0, 100.0, false, false)?;
+        }
+        if let Some(fr) = &m.fibre_rupture {
+            self.range(&f("fibre_rupture.strain"), fr.strain, 0.0, 1.0, true, true)?;
+        }
+        if let Some(coh) = &m.cohesive {
+            self.cohesive(&f("cohesive"), coh)?;
+        }
+        Ok(())
+    }
+
+    fn cohesive(&self, prefix: &str, c: &CohesiveConfig) -> Result<(), ConfigError> {
+        let f = |k: &str| format!("{prefix}.{k}");
+        self.positive(&f("g_ic"), c.g_ic)?;
+        self.positive(&f("sigma_n"), c.sigma_n)?;
+        self.positive(&f("g_iic"), c.g_iic)?;
+        self.positive(&f("tau_s"), c.tau_s)?;
+        self.positive(&f("g_iiic"), c.g_iiic())?;
+        self.positive(&f("tau_t"), c.tau_t())?;
+        self.range(&f("plateau"), c.plateau, 0.0, f64::INFINITY, false, true)?;
+        Ok(())
+    }
+}

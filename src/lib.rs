@@ -1,0 +1,32 @@
+//! # afem
+//!
+//! The augmented finite element method (A-FEM) for progressive, multi-mechanism fracture of
+//! laminated fibre composites, organised as a data-oriented ECS (bevy_ecs): plies, ply elements
+//! and interface elements are entities with plain-data components; the work is systems run in a
+//! fixed order per increment ([`pipeline`]); numerical kernels ([`element`], [`material`],
+//! [`cohesive`], [`plasticity`]) are pure functions over caller-owned buffers; the global system
+//! uses a fixed CSC pattern ([`assembly`]) and a cached symbolic factorization ([`solver`]).
+//!
+//! Units: mm, N, MPa, N/mm (fracture energy), mJ (energy). Angles in degrees in configuration,
+//! radians inside.
+#![warn(missing_docs)]
+
+pub mod assembly;
+pub mod cohesive;
+pub mod components;
+pub mod config;
+pub mod element;
+pub mod material;
+pub mod mesh;
+pub mod model;
+pub mod output;
+pub mod pipeline;
+pub mod plasticity;
+#[cfg(feature = "rerun")]
+pub mod rerun_log;
+pub mod resources;
+pub mod run;
+pub mod solver;
+
+#[path = "../systems/mod.rs"]
+pub mod systems;

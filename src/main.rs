@@ -1,0 +1,208 @@
+//! `afem` command line: `afem run CASE.toml`, `afem check CASE.toml`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use afem::config::CaseConfig;
+use afem::model::build_world;
+use afem::resources::Measures;
+use afem::run::{run_case, RunError, RunOptions};
+
+#[derive(Parser)]
+#[command(
+    name = "afem",
+    version,
+    about = "A-FEM fracture simulation of laminated composites"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a case; writes history.csv, summary.json and <case>.rrd to the output folder.
+    Run {
+        /// Case file (TOML).
+        case: PathBuf,
+        /// Output folder (default out/<case name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Threads for the element kernels (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Do not write the Rerun recording.
+        #[arg(long)]
+        no_rerun: bool,
+        /// Override load.increments (e.g. a shortened run).
+        #[arg(long)]
+        increments: Option<usize>,
+        /// Override load.max_displacement (mm).
+        #[arg(long)]
+        max_displacement: Option<f64>,
+        /// Override mesh.element_size (mm).
+        #[arg(long)]
+        element_size: Option<f64>,
+    },
+    /// Validate a case and print mesh and dof counts, element size against cohesive-zone lengths.
+    Check {
+        /// Case file (TOML).
+        case: PathBuf,
+    },
+}
+
+const EXIT_INPUT: u8 = 2;
+const EXIT_STOPPED: u8 = 3;
+
+fn load(path: &PathBuf) -> Result<CaseConfig, ExitCode> {
+    CaseConfig::load(path).map_err(|e| {
+        eprintln!("afem: invalid input: {e}");
+        ExitCode::from(EXIT_INPUT)
+    })
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check { case } => {
+            let case = match load(&case) {
+                Ok(c) => c,
+                Err(code) => return code,
+            };
+            match build_world(&case, 1) {
+                Ok((_, r)) => {
+                    println!(
+                        "case {}: {} nodes, {} quads, {} plies",
+                        case.name,
+                        r.nodes,
+                        r.quads,
+                        case.plies.len()
+                    );
+                    println!(
+                        "ply elements {}, interface elements {}",
+                        r.ply_elements, r.interface_elements
+                    );
+                    println!("dofs {} ({} free)", r.dofs, r.free_dofs);
+                    for (i, k) in r.interface_stiffness.iter().enumerate() {
+                        println!("interface {i}: K = ({:.4e}, {:.4e}) N/mm^3", k[0], k[1]);
+                    }
+                    println!(
+                        "refined-zone element size: {:.4} .. {:.4} mm",
+                        r.refined_size.1, r.refined_size.0
+                    );
+                    for (i, z) in r.zone_lengths.iter().enumerate() {
+                        println!("ply {i}: cohesive-zone length estimate mode I {:.3} mm, mode II {:.3} mm", z[0], z[1]);
+                    }
+                    for w in &r.warnings {
+                        println!("warning: {w}");
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("afem: invalid input: {e}");
+                    ExitCode::from(EXIT_INPUT)
+                }
+            }
+        }
+        Command::Run {
+            case,
+            out,
+            threads,
+            quiet,
+            no_rerun,
+            increments,
+            max_displacement,
+            element_size,
+        } => {
+            let mut case = match load(&case) {
+                Ok(c) => c,
+                Err(code) => return code,
+            };
+            if let Some(n) = increments {
+                case.load.increments = n;
+            }
+            if let Some(u) = max_displacement {
+                case.load.max_displacement = u;
+            }
+            if let Some(h) = element_size {
+                case.mesh.element_size = h;
+            }
+            if let Err(e) = case.validate() {
+                eprintln!("afem: invalid input (command-line override): {e}");
+                return ExitCode::from(EXIT_INPUT);
+            }
+            let threads = threads.unwrap_or_else(|| {
+                std::thread::available_parallelism()
+                    .map(|n| n.get())
+                    .unwrap_or(1)
+            });
+            let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&case.name));
+            let _ = ctrlc::set_handler(|| {
+                afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst)
+            });
+            let bar = if quiet {
+                indicatif::ProgressBar::hidden()
+            } else {
+                let b = indicatif::ProgressBar::with_draw_target(
+                    Some(1000),
+                    indicatif::ProgressDrawTarget::stderr(),
+                );
+                b.set_style(
+                    indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] U {msg}")
+                        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                );
+                b
+            };
+            let umax = case.load.max_displacement;
+            let opts = RunOptions {
+                out_dir: Some(out_dir.clone()),
+                threads,
+                rerun: !no_rerun,
+            };
+            let result = run_case(&case, &opts, |w| {
+                let m = w.resource::<Measures>();
+                bar.set_position((1000.0 * m.applied_displacement_mm / umax) as u64);
+                bar.set_message(format!(
+                    "{:.4} mm  σ {:.1} MPa  inc {}  it {}",
+                    m.applied_displacement_mm,
+                    m.nominal_stress_mpa,
+                    m.increment,
+                    m.newton_iterations
+                ));
+            });
+            bar.finish_and_clear();
+            match result {
+                Ok(o) => {
+                    let s = &o.summary;
+                    println!(
+                        "{}: {} increments, peak nominal stress {:.2} MPa, initial modulus {:.1} MPa, {}; wrote {}",
+                        s.case,
+                        s.increments,
+                        s.peak_nominal_stress_mpa,
+                        s.initial_modulus_mpa,
+                        s.termination,
+                        out_dir.display()
+                    );
+                    if o.termination.is_success() {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(EXIT_STOPPED)
+                    }
+                }
+                Err(RunError::Config(e)) => {
+                    eprintln!("afem: invalid input: {e}");
+                    ExitCode::from(EXIT_INPUT)
+                }
+                Err(e) => {
+                    eprintln!("afem: {e}");
+                    ExitCode::from(EXIT_STOPPED)
+                }
+            }
+        }
+    }
+}

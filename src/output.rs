@@ -1,0 +1,99 @@
+//! Output sinks: `history.csv` (one flushed row per converged increment, so an interrupted run
+//! keeps everything computed) and `summary.json`.
+
+use bevy_ecs::prelude::*;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::resources::Measures;
+
+/// The columns of `history.csv`, in order.
+pub const HISTORY_COLUMNS: [&str; 24] = [
+    "increment",
+    "applied_displacement_mm",
+    "gauge_displacement_mm",
+    "nominal_stress_mpa",
+    "reaction_force_n",
+    "split_length_mm",
+    "transverse_cracks",
+    "transverse_crack_density_per_mm",
+    "delaminated_area_mm2",
+    "delamination_angle_deg",
+    "fibre_ruptures",
+    "dissipated_energy_mj",
+    "external_work_mj",
+    "newton_iterations",
+    "wall_time_s",
+    "stored_energy_mj",
+    "delamination_energy_mj",
+    "plastic_energy_mj",
+    "crack_energy_mj",
+    "energy_balance_error",
+    "process_zone_area_mm2",
+    "nominal_strain_x",
+    "nominal_strain_y",
+    "damage_rounds",
+];
+
+/// Formats one history row (floats in shortest round-trip form, so rows are bit-exact).
+pub fn history_row(m: &Measures, rounds: usize) -> String {
+    let v: [String; 24] = [
+        m.increment.to_string(),
+        format!("{:e}", m.applied_displacement_mm),
+        format!("{:e}", m.gauge_displacement_mm),
+        format!("{:e}", m.nominal_stress_mpa),
+        format!("{:e}", m.reaction_force_n),
+        format!("{:e}", m.split_length_mm),
+        m.transverse_cracks.to_string(),
+        format!("{:e}", m.transverse_crack_density_per_mm),
+        format!("{:e}", m.delaminated_area_mm2),
+        format!("{:e}", m.delamination_angle_deg),
+        m.fibre_ruptures.to_string(),
+        format!("{:e}", m.dissipated_energy_mj),
+        format!("{:e}", m.external_work_mj),
+        m.newton_iterations.to_string(),
+        format!("{:.3}", m.wall_time_s),
+        format!("{:e}", m.stored_energy_mj),
+        format!("{:e}", m.delamination_energy_mj),
+        format!("{:e}", m.plastic_energy_mj),
+        format!("{:e}", m.crack_energy_mj),
+        format!("{:e}", m.energy_balance_error),
+        format!("{:e}", m.process_zone_area_mm2),
+        format!("{:e}", m.nominal_strain_x),
+        format!("{:e}", m.nominal_strain_y),
+        rounds.to_string(),
+    ];
+    v.join(",")
+}
+
+/// The CSV sink (absent when the run writes no files).
+#[derive(Resource, Default)]
+pub struct CsvSink {
+    /// Open file.
+    pub file: Option<std::fs::File>,
+    /// Path.
+    pub path: PathBuf,
+}
+
+impl CsvSink {
+    /// Creates `dir/history.csv` and writes the header.
+    pub fn create(dir: &Path) -> std::io::Result<Self> {
+        let path = dir.join("history.csv");
+        let mut file = std::fs::File::create(&path)?;
+        writeln!(file, "{}", HISTORY_COLUMNS.join(","))?;
+        file.flush()?;
+        Ok(Self {
+            file: Some(file),
+            path,
+        })
+    }
+
+    /// Appends one row and flushes it to the OS.
+    pub fn write_row(&mut self, row: &str) -> std::io::Result<()> {
+        if let Some(f) = self.file.as_mut() {
+            writeln!(f, "{row}")?;
+            f.flush()?;
+        }
+        Ok(())
+    }
+}

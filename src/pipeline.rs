@@ -1,0 +1,229 @@
+//! The simulation pipeline: schedules, their stages (system sets, ordered once, here), and the
+//! displacement-controlled load stepper with cut-back.
+//!
+//! ```text
+//! Increment schedule (one per load level)          NewtonIteration schedule (one per iterate)
+//!   Stage::ApplyLoad     apply_load                  NewtonStage::Prepare   rebuild_pattern
+//!   Stage::Equilibrium   solve_equilibrium ──runs──▶ NewtonStage::Evaluate  assemble_plies, assemble_interfaces
+//!   Stage::Measure       measure_response            NewtonStage::Scatter   scatter_global
+//!   Stage::Commit        commit_state    (if converged)
+//!   Stage::Log           log_history, log_rerun (if converged)
+//!                                                  DamageRound schedule (after each equilibrium)
+//!                                                    DamageStage::EvaluateStress  evaluate_stress
+//!                                                    DamageStage::FibreRupture    (mechanism systems)
+//!                                                    DamageStage::Initiation      check_initiation
+//!                                                    DamageStage::Augment         (augmentation systems)
+//! ```
+//!
+//! Every schedule uses the single-threaded executor, so the order is fixed and the results are
+//! deterministic; the element kernels inside `assemble_*` run in parallel over entities and are
+//! reduced in a fixed order.
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::config::CaseConfig;
+use crate::resources::*;
+use crate::systems;
+
+/// One load level: apply, equilibrate (with damage rounds), measure, commit, log.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Increment;
+
+/// One Newton iterate: evaluate every element at the trial displacements and assemble.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct NewtonIteration;
+
+/// One damage round after an equilibrium: stresses, damage checks, augmentation.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct DamageRound;
+
+/// Stages of the [`Increment`] schedule, in execution order.
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub enum Stage {
+    /// Prescribe the end displacement of this load level.
+    ApplyLoad,
+    /// Newton–Raphson to equilibrium, re-equilibrating after every damage change.
+    Equilibrium,
+    /// Measures of the equilibrated state.
+    Measure,
+    /// Trial state becomes committed (converged increments only).
+    Commit,
+    /// CSV and Rerun logging (converged increments only).
+    Log,
+}
+
+/// Stages of the [`NewtonIteration`] schedule.
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub enum NewtonStage {
+    /// Rebuild pattern, slots and symbolic factorization if the dof topology changed.
+    Prepare,
+    /// Element kernels (parallel over entities).
+    Evaluate,
+    /// Serial scatter into the global system.
+    Scatter,
+}
+
+/// Stages of the [`DamageRound`] schedule.
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub enum DamageStage {
+    /// Element-averaged stresses of the equilibrated state.
+    EvaluateStress,
+    /// Fibre rupture and other point-wise mechanisms.
+    FibreRupture,
+    /// Quadratic initiation check.
+    Initiation,
+    /// Augmentation (crack insertion).
+    Augment,
+}
+
+fn converged(eq: Res<Equilibrium>) -> bool {
+    eq.converged
+}
+
+/// Builds the three schedules and adds them to the world.
+pub fn add_schedules(world: &mut World) {
+    let mut inc = Schedule::new(Increment);
+    inc.set_executor(SingleThreadedExecutor::new());
+    inc.configure_sets(
+        (
+            Stage::ApplyLoad,
+            Stage::Equilibrium,
+            Stage::Measure,
+            Stage::Commit.run_if(converged),
+            Stage::Log.run_if(converged),
+        )
+            .chain(),
+    );
+    inc.add_systems((
+        systems::load::apply_load.in_set(Stage::ApplyLoad),
+        systems::solve::solve_equilibrium.in_set(Stage::Equilibrium),
+        systems::measure::measure_response.in_set(Stage::Measure),
+        systems::commit::commit_state.in_set(Stage::Commit),
+        (systems::output::log_history, systems::output::log_rerun)
+            .chain()
+            .in_set(Stage::Log),
+    ));
+    world.add_schedule(inc);
+
+    let mut newton = Schedule::new(NewtonIteration);
+    newton.set_executor(SingleThreadedExecutor::new());
+    newton.configure_sets(
+        (
+            NewtonStage::Prepare,
+            NewtonStage::Evaluate,
+            NewtonStage::Scatter,
+        )
+            .chain(),
+    );
+    newton.add_systems((
+        systems::assemble::rebuild_pattern.in_set(NewtonStage::Prepare),
+        (
+            systems::assemble::assemble_plies,
+            systems::assemble::assemble_interfaces,
+        )
+            .chain()
+            .in_set(NewtonStage::Evaluate),
+        systems::assemble::scatter_global.in_set(NewtonStage::Scatter),
+    ));
+    world.add_schedule(newton);
+
+    let mut damage = Schedule::new(DamageRound);
+    damage.set_executor(SingleThreadedExecutor::new());
+    damage.configure_sets(
+        (
+            DamageStage::EvaluateStress,
+            DamageStage::FibreRupture,
+            DamageStage::Initiation,
+            DamageStage::Augment,
+        )
+            .chain(),
+    );
+    damage.add_systems((
+        systems::stress::evaluate_stress.in_set(DamageStage::EvaluateStress),
+        systems::damage::check_initiation.in_set(DamageStage::Initiation),
+    ));
+    world.add_schedule(damage);
+}
+
+/// Why a run ended.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub enum Termination {
+    /// U reached U_max.
+    ReachedMaxDisplacement,
+    /// The load fell below the configured fraction of the peak (ultimate failure).
+    LoadDrop,
+    /// Newton could not converge even at the smallest increment.
+    NoConvergence(String),
+    /// Interrupted by the user (Ctrl-C).
+    Interrupted,
+}
+
+impl Termination {
+    /// Human-readable reason.
+    pub fn describe(&self, case: &CaseConfig) -> String {
+        match self {
+            Self::ReachedMaxDisplacement => {
+                format!("reached U_max = {} mm", case.load.max_displacement)
+            }
+            Self::LoadDrop => format!(
+                "ultimate failure: load fell below {} of the peak",
+                case.load.stop_load_fraction
+            ),
+            Self::NoConvergence(m) => {
+                format!("stopped early: no convergence at the smallest increment ({m})")
+            }
+            Self::Interrupted => "stopped early: interrupted".to_string(),
+        }
+    }
+
+    /// True when the run ended as planned.
+    pub fn is_success(&self) -> bool {
+        matches!(self, Self::ReachedMaxDisplacement | Self::LoadDrop)
+    }
+}
+
+/// Set by a Ctrl-C handler; the load stepper stops cleanly at the next increment boundary.
+pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Load stepping with cut-back: advances U from the committed state by the current step, halves
+/// the step when equilibrium fails (the attempt leaves no trace: trial states are rebuilt from the
+/// committed ones), grows it by 1.5 after easy increments, and stops at U_max, at the load drop,
+/// at the smallest step, or on interruption. `on_increment` sees every committed increment.
+pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -> Termination {
+    let case = world.resource::<Case>().0.clone();
+    let du0 = case.load.max_displacement / case.load.increments as f64;
+    let du_min = du0 * case.load.min_increment_fraction;
+    let du_max = du0 * case.load.max_increment_factor;
+    let mut du = du0;
+    loop {
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            return Termination::Interrupted;
+        }
+        let committed = world.resource::<LoadState>().committed;
+        if committed >= case.load.max_displacement * (1.0 - 1e-12) {
+            return Termination::ReachedMaxDisplacement;
+        }
+        let target = (committed + du).min(case.load.max_displacement);
+        world.resource_mut::<LoadState>().applied = target;
+        world.run_schedule(Increment);
+        let eq = world.resource::<Equilibrium>().clone();
+        if eq.converged {
+            on_increment(world);
+            let h = world.resource::<History>();
+            let last = h.rows.last().map(|r| r.nominal_stress_mpa).unwrap_or(0.0);
+            if h.peak_stress > 0.0 && last < case.load.stop_load_fraction * h.peak_stress {
+                return Termination::LoadDrop;
+            }
+            if eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1) {
+                du = (du * 1.5).min(du_max);
+            }
+        } else {
+            du *= 0.5;
+            if du < du_min * (1.0 - 1e-12) {
+                return Termination::NoConvergence(eq.failure.unwrap_or_default());
+            }
+        }
+    }
+}

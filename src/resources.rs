@@ -1,0 +1,217 @@
+//! ECS resources: mesh geometry, dof map and displacements, the global sparse system, load state,
+//! solver settings, measurements and timers.
+
+use bevy_ecs::prelude::*;
+
+use crate::assembly::{DofMap, SparsePattern};
+use crate::cohesive::YangCoxLaw;
+use crate::config::CaseConfig;
+use crate::mesh::Mesh;
+use crate::solver::{LinearSolver, SolverCounters};
+
+/// The case as loaded (user-given parameters).
+#[derive(Resource, Clone, Debug)]
+pub struct Case(pub CaseConfig);
+
+/// Shared in-plane mesh and derived geometry.
+#[derive(Resource, Clone, Debug)]
+pub struct MeshGeometry {
+    /// The mesh.
+    pub mesh: Mesh,
+    /// Number of modelled plies.
+    pub n_plies: usize,
+    /// Width carried by the model, for the nominal stress (mm): W/2 for the DNT quarter, W for a strip.
+    pub modelled_width: f64,
+    /// Length of the model along the load (mm): L/2 for the DNT quarter, L for a strip.
+    pub modelled_length: f64,
+    /// Total modelled thickness Σt (mm).
+    pub thickness: f64,
+    /// Gauge node, the factor that turns its displacement along the load into the gauge
+    /// displacement (2 by symmetry for the DNT quarter), and the load axis (0 = x, 1 = y).
+    pub gauge: (usize, f64, usize),
+}
+
+impl MeshGeometry {
+    /// Global dof of (ply, node, component).
+    #[inline]
+    pub fn dof(&self, ply: usize, node: usize, comp: usize) -> usize {
+        2 * (ply * self.mesh.nodes.len() + node) + comp
+    }
+}
+
+/// Material model of one interface.
+#[derive(Clone, Copy, Debug)]
+pub enum InterfaceModel {
+    /// Linear elastic sliding (delamination off).
+    Elastic {
+        /// Stiffness along x (N/mm³).
+        kx: f64,
+        /// Stiffness along y (N/mm³).
+        ky: f64,
+    },
+    /// Yang & Cox cohesive law, modes II (x) and III (y).
+    Cohesive(YangCoxLaw),
+}
+
+/// Interface models, one per interface (between plies i and i + 1).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct InterfaceModels(pub Vec<InterfaceModel>);
+
+/// Dof map and displacement vectors (contiguous arrays over all dofs).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Dofs {
+    /// Free/prescribed numbering.
+    pub map: DofMap,
+    /// Current (trial) displacements.
+    pub u: Vec<f64>,
+    /// Displacements of the last converged increment.
+    pub u_committed: Vec<f64>,
+    /// Prescribed increments of the current increment (zero on free dofs), for the predictor.
+    pub du_prescribed: Vec<f64>,
+    /// Global dofs whose reaction forms the load F (x dofs on the loaded end).
+    pub load_dofs: Vec<usize>,
+    /// Topology version: bumped whenever the dof set changes (augmentation).
+    pub topology: u64,
+}
+
+/// The global system: fixed pattern, values, internal forces and the cached factorization.
+#[derive(Resource, Default)]
+pub struct GlobalSystem {
+    /// Pattern of the reduced tangent.
+    pub pattern: SparsePattern,
+    /// Tangent values in pattern order.
+    pub values: Vec<f64>,
+    /// Internal force over all dofs.
+    pub force: Vec<f64>,
+    /// Predictor right-hand side (reduced), filled when `predictor` is set.
+    pub predictor_rhs: Vec<f64>,
+    /// Compute the tangent-predictor term in the next scatter.
+    pub predictor: bool,
+    /// Topology the pattern/slots were built for (`u64::MAX` = never).
+    pub built_for: u64,
+    /// The solver (symbolic analysis of `pattern`).
+    pub solver: Option<LinearSolver>,
+    /// Counters carried over topology changes.
+    pub counters: SolverCounters,
+    /// Pattern builds performed.
+    pub pattern_builds: usize,
+}
+
+/// Load state of the displacement-controlled driver.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct LoadState {
+    /// Applied end displacement U of the current trial (mm).
+    pub applied: f64,
+    /// U of the last converged increment (mm).
+    pub committed: f64,
+    /// Number of converged increments so far.
+    pub increment: usize,
+}
+
+/// Outcome of the last equilibrium attempt.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Equilibrium {
+    /// Converged.
+    pub converged: bool,
+    /// Newton iterations of the attempt (all damage rounds).
+    pub iterations: usize,
+    /// Damage rounds (re-equilibrations at the same load).
+    pub rounds: usize,
+    /// Why it failed, if it did.
+    pub failure: Option<String>,
+    /// Last relative residual.
+    pub residual: f64,
+}
+
+/// Per-stage wall-clock totals (seconds), Rapier-style.
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct StageTimers {
+    /// Element kernels (ply + interface).
+    pub elements: f64,
+    /// Scatter into the global system.
+    pub scatter: f64,
+    /// Pattern and slot builds.
+    pub pattern: f64,
+    /// Symbolic analyses.
+    pub symbolic: f64,
+    /// Numeric factorizations.
+    pub numeric: f64,
+    /// Triangular solves.
+    pub solve: f64,
+    /// Damage checks and augmentation.
+    pub damage: f64,
+    /// Output (CSV, Rerun).
+    pub output: f64,
+}
+
+/// Measured response of the current (trial) state; becomes a history row on commit.
+#[derive(Resource, Clone, Debug, Default, serde::Serialize)]
+pub struct Measures {
+    /// Converged increment number (1-based).
+    pub increment: usize,
+    /// Applied end displacement U (mm).
+    pub applied_displacement_mm: f64,
+    /// Gauge displacement (mm).
+    pub gauge_displacement_mm: f64,
+    /// Nominal stress F / (modelled width · Σt) (MPa).
+    pub nominal_stress_mpa: f64,
+    /// Reaction force F at the loaded end (N).
+    pub reaction_force_n: f64,
+    /// Split length (mm).
+    pub split_length_mm: f64,
+    /// Transverse crack instances in 90° plies.
+    pub transverse_cracks: usize,
+    /// Transverse cracks per mm of split length.
+    pub transverse_crack_density_per_mm: f64,
+    /// Fully failed interface area, D ≥ 1 (mm²).
+    pub delaminated_area_mm2: f64,
+    /// Delamination wedge angle (degrees).
+    pub delamination_angle_deg: f64,
+    /// Ruptured ply elements.
+    pub fibre_ruptures: usize,
+    /// Total dissipated energy (mJ).
+    pub dissipated_energy_mj: f64,
+    /// External work (mJ).
+    pub external_work_mj: f64,
+    /// Newton iterations of this increment.
+    pub newton_iterations: usize,
+    /// Wall time since the start (s).
+    pub wall_time_s: f64,
+    /// Stored elastic energy (mJ).
+    pub stored_energy_mj: f64,
+    /// Energy dissipated by delamination (mJ).
+    pub delamination_energy_mj: f64,
+    /// Energy dissipated by shear plasticity (mJ).
+    pub plastic_energy_mj: f64,
+    /// Energy dissipated by intra-ply cracks (mJ).
+    pub crack_energy_mj: f64,
+    /// |W − U − D| / W (-).
+    pub energy_balance_error: f64,
+    /// Interface process-zone area 0 < D < 1 (mm²).
+    pub process_zone_area_mm2: f64,
+    /// Average strain εx over the model (-).
+    pub nominal_strain_x: f64,
+    /// Average strain εy over the model (-).
+    pub nominal_strain_y: f64,
+    /// Internal forces on the prescribed dofs at the last converged state (for the work integral).
+    #[serde(skip)]
+    pub prescribed_forces: Vec<f64>,
+}
+
+/// The run's accumulated results.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct History {
+    /// One row per converged increment.
+    pub rows: Vec<Measures>,
+    /// Peak nominal stress so far (MPa).
+    pub peak_stress: f64,
+}
+
+/// Run-level facts.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct RunInfo {
+    /// Start instant.
+    pub start: std::time::Instant,
+    /// Threads used for element kernels.
+    pub threads: usize,
+}

@@ -1,0 +1,171 @@
+//! Running a case end to end: build the world, open the sinks, step the load, write the summary.
+
+use std::path::{Path, PathBuf};
+
+use crate::config::{CaseConfig, ConfigError};
+use crate::model::{build_world, ModelReport};
+use crate::output::CsvSink;
+use crate::pipeline::{run_load_steps, Termination};
+use crate::resources::*;
+
+/// Errors of a run (input errors map to exit code 2).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// Invalid input.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// Output could not be written.
+    #[error("cannot write {path}: {message}")]
+    Output {
+        /// Path.
+        path: PathBuf,
+        /// OS message.
+        message: String,
+    },
+}
+
+/// Options of a run.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Output folder (created).
+    pub out_dir: Option<PathBuf>,
+    /// Threads for the element kernels.
+    pub threads: usize,
+    /// Write the Rerun recording (if the feature is built and the case asks for it).
+    pub rerun: bool,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Summary {
+    /// Case name.
+    pub case: String,
+    /// Total dofs at the start.
+    pub dofs: usize,
+    /// Ply elements.
+    pub ply_elements: usize,
+    /// Interface elements.
+    pub interface_elements: usize,
+    /// Converged increments.
+    pub increments: usize,
+    /// Nominal stress over nominal strain U / modelled length, first increment (MPa).
+    pub initial_modulus_mpa: f64,
+    /// Peak nominal stress (MPa).
+    pub peak_nominal_stress_mpa: f64,
+    /// Why the run ended.
+    pub termination: String,
+    /// True when the run ended as planned (U_max or ultimate failure).
+    pub completed: bool,
+    /// Wall time (s).
+    pub wall_time_s: f64,
+    /// Threads used.
+    pub threads: usize,
+    /// Largest |W − U − D| / W over the run.
+    pub max_energy_balance_error: f64,
+    /// Total Newton iterations.
+    pub newton_iterations: usize,
+    /// Symbolic analyses performed.
+    pub symbolic_analyses: usize,
+    /// Numeric factorizations performed.
+    pub numeric_factorizations: usize,
+    /// LU fallbacks.
+    pub lu_fallbacks: usize,
+    /// Wall time per stage (s).
+    pub stage_times_s: StageTimers,
+    /// Model facts.
+    pub model: ModelReport,
+}
+
+/// Result of [`run_case`].
+pub struct RunOutcome {
+    /// The summary (also written to `summary.json`).
+    pub summary: Summary,
+    /// How it ended.
+    pub termination: Termination,
+    /// The world at the end, for inspection.
+    pub world: bevy_ecs::world::World,
+}
+
+fn out_err(path: &Path, e: impl std::fmt::Display) -> RunError {
+    RunError::Output {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// Builds the summary of a world's history.
+pub fn summarize(
+    world: &bevy_ecs::world::World,
+    report: &ModelReport,
+    termination: &Termination,
+) -> Summary {
+    let case = &world.resource::<Case>().0;
+    let h = world.resource::<History>();
+    let mesh = world.resource::<MeshGeometry>();
+    let sys = world.resource::<GlobalSystem>();
+    let info = world.resource::<RunInfo>();
+    let first = h.rows.first();
+    let initial_modulus = first
+        .map(|r| r.nominal_stress_mpa / (r.applied_displacement_mm / mesh.modelled_length))
+        .unwrap_or(0.0);
+    Summary {
+        case: case.name.clone(),
+        dofs: report.dofs,
+        ply_elements: report.ply_elements,
+        interface_elements: report.interface_elements,
+        increments: h.rows.len(),
+        initial_modulus_mpa: initial_modulus,
+        peak_nominal_stress_mpa: h.peak_stress,
+        termination: termination.describe(case),
+        completed: termination.is_success(),
+        wall_time_s: info.start.elapsed().as_secs_f64(),
+        threads: info.threads,
+        max_energy_balance_error: h
+            .rows
+            .iter()
+            .map(|r| r.energy_balance_error)
+            .fold(0.0, f64::max),
+        newton_iterations: h.rows.iter().map(|r| r.newton_iterations).sum(),
+        symbolic_analyses: sys.counters.symbolic_analyses,
+        numeric_factorizations: sys.counters.numeric_factorizations,
+        lu_fallbacks: sys.counters.lu_fallbacks,
+        stage_times_s: *world.resource::<StageTimers>(),
+        model: report.clone(),
+    }
+}
+
+/// Runs a case. Results are written incrementally to `opts.out_dir`; the summary at the end
+/// (also when the run stops early). `on_increment` sees every committed increment.
+pub fn run_case(
+    case: &CaseConfig,
+    opts: &RunOptions,
+    on_increment: impl FnMut(&bevy_ecs::world::World),
+) -> Result<RunOutcome, RunError> {
+    let (mut world, report) = build_world(case, opts.threads)?;
+    if let Some(dir) = &opts.out_dir {
+        std::fs::create_dir_all(dir).map_err(|e| out_err(dir, e))?;
+        let csv = CsvSink::create(dir).map_err(|e| out_err(&dir.join("history.csv"), e))?;
+        world.insert_resource(csv);
+        #[cfg(feature = "rerun")]
+        if opts.rerun && case.output.rerun {
+            let path = dir.join(format!("{}.rrd", case.name));
+            let sink = crate::rerun_log::RerunSink::create(&path, &world)
+                .map_err(|e| out_err(&path, e))?;
+            world.insert_resource(sink);
+        }
+    }
+    let termination = run_load_steps(&mut world, on_increment);
+    #[cfg(feature = "rerun")]
+    crate::rerun_log::finish(&mut world, &termination);
+    let summary = summarize(&world, &report, &termination);
+    if let Some(dir) = &opts.out_dir {
+        let path = dir.join("summary.json");
+        let text = serde_json::to_string_pretty(&summary).map_err(|e| out_err(&path, e))?;
+        std::fs::write(&path, text + "\n").map_err(|e| out_err(&path, e))?;
+    }
+    Ok(RunOutcome {
+        summary,
+        termination,
+        world,
+    })
+}

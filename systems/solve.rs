@@ -1,0 +1,191 @@
+//! Equilibrium: the Newton–Raphson loop (its own schedule, single-threaded executor) and the
+//! damage rounds that re-equilibrate at the same load until nothing changes.
+
+use bevy_ecs::prelude::*;
+
+use crate::pipeline::{DamageRound, NewtonIteration};
+use crate::resources::{Case, Dofs, Equilibrium, GlobalSystem, StageTimers};
+
+/// Set by damage systems when they changed the model (rupture, new cracks): triggers another
+/// equilibrium at the same load.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct DamageChanged(pub bool);
+
+/// Runs the Newton schedule to convergence, then the damage round; repeats while the damage
+/// round changed anything (bounded by `solver.max_damage_rounds`).
+pub fn solve_equilibrium(world: &mut World) {
+    let settings = world.resource::<Case>().0.solver.clone();
+    let mut eq = Equilibrium::default();
+    for round in 0..settings.max_damage_rounds {
+        eq.rounds = round + 1;
+        match newton(world, &settings, round == 0) {
+            Ok((iters, res)) => {
+                eq.iterations += iters;
+                eq.residual = res;
+            }
+            Err((iters, msg)) => {
+                eq.iterations += iters;
+                eq.failure = Some(msg);
+                world.insert_resource(eq);
+                return;
+            }
+        }
+        world.resource_mut::<DamageChanged>().0 = false;
+        let t0 = std::time::Instant::now();
+        world.run_schedule(DamageRound);
+        world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
+        if !world.resource::<DamageChanged>().0 {
+            eq.converged = true;
+            world.insert_resource(eq);
+            return;
+        }
+    }
+    eq.failure = Some(format!(
+        "damage did not settle within {} re-equilibrations at one load level",
+        settings.max_damage_rounds
+    ));
+    world.insert_resource(eq);
+}
+
+/// Evaluates the Newton schedule at the current displacements and returns (‖r_f‖, reference force).
+fn evaluate(world: &mut World) -> (Vec<f64>, f64) {
+    world.run_schedule(NewtonIteration);
+    let dofs = world.resource::<Dofs>();
+    let sys = world.resource::<GlobalSystem>();
+    let mut r = vec![0.0; dofs.map.n_free];
+    for (d, &i) in dofs.map.free_index.iter().enumerate() {
+        if i != crate::assembly::NONE {
+            r[i as usize] = sys.force[d];
+        }
+    }
+    let fref = dofs
+        .map
+        .prescribed
+        .iter()
+        .map(|&(d, _)| sys.force[d] * sys.force[d])
+        .sum::<f64>()
+        .sqrt();
+    (r, fref)
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn add_free(world: &mut World, step: &[f64], scale: f64) {
+    let mut dofs = world.resource_mut::<Dofs>();
+    let dofs = &mut *dofs;
+    for (d, &i) in dofs.map.free_index.iter().enumerate() {
+        if i != crate::assembly::NONE {
+            dofs.u[d] += scale * step[i as usize];
+        }
+    }
+}
+
+/// Factorizes the current tangent and solves K x = b.
+fn linear_solve(world: &mut World, b: &mut [f64]) -> Result<(), String> {
+    let mut sys = world.resource_mut::<GlobalSystem>();
+    let sys = &mut *sys;
+    let solver = sys.solver.as_mut().ok_or("no symbolic factorization")?;
+    solver.factorize(&sys.values).map_err(|e| e.to_string())?;
+    solver.solve(&sys.values, b).map_err(|e| e.to_string())?;
+    let (num, sol) = (solver.times.numeric, solver.times.solve);
+    sys.counters = solver.counters;
+    let mut t = world.resource_mut::<StageTimers>();
+    t.numeric += num;
+    t.solve += sol;
+    Ok(())
+}
+
+/// Newton–Raphson at fixed load. With `predictor`, the first iteration is the tangent predictor
+/// `K_ff δu_f = −r_f − K_fp Δu_p` at the converged state, after which the prescribed increments are
+/// applied. Converged when ‖r_f‖ ≤ tol_r · max(F_ref, ε) and |δu·r| ≤ tol_e · |δu₀·r₀|.
+/// Returns (iterations, relative residual) or (iterations, failure message).
+fn newton(
+    world: &mut World,
+    s: &crate::config::SolverConfig,
+    predictor: bool,
+) -> Result<(usize, f64), (usize, String)> {
+    let mut iters = 0;
+    let mut energy0 = 0.0f64;
+    if predictor {
+        world.resource_mut::<GlobalSystem>().predictor = true;
+        let (r, _) = evaluate(world);
+        world.resource_mut::<GlobalSystem>().predictor = false;
+        let mut b: Vec<f64> = {
+            let sys = world.resource::<GlobalSystem>();
+            r.iter()
+                .zip(&sys.predictor_rhs)
+                .map(|(ri, pi)| -ri + pi)
+                .collect()
+        };
+        let rhs = b.clone();
+        linear_solve(world, &mut b).map_err(|m| (0, m))?;
+        energy0 = dot(&b, &rhs).abs();
+        add_free(world, &b, 1.0);
+        let mut dofs = world.resource_mut::<Dofs>();
+        let dofs = &mut *dofs;
+        for (u, du) in dofs.u.iter_mut().zip(&dofs.du_prescribed) {
+            *u += du;
+        }
+        iters += 1;
+    }
+    let (mut r, mut fref) = evaluate(world);
+    // After the predictor only the residual decides (a linear problem converges in one step).
+    let mut last_energy = 0.0;
+    loop {
+        let rn = norm(&r);
+        if !rn.is_finite() {
+            return Err((iters, "residual is not finite".into()));
+        }
+        let rel = rn / fref.max(1e-12);
+        let energy_ok = energy0 == 0.0 || last_energy <= s.energy_tolerance * energy0;
+        if rel <= s.residual_tolerance && energy_ok {
+            return Ok((iters, rel));
+        }
+        if rel > 1e12 {
+            return Err((
+                iters,
+                format!("Newton diverged (relative residual {rel:.3e})"),
+            ));
+        }
+        if iters >= s.max_iterations {
+            return Err((
+                iters,
+                format!(
+                    "Newton did not converge in {} iterations (relative residual {rel:.3e})",
+                    s.max_iterations
+                ),
+            ));
+        }
+        let mut b: Vec<f64> = r.iter().map(|x| -x).collect();
+        linear_solve(world, &mut b).map_err(|m| (iters, m))?;
+        iters += 1;
+        let s0 = dot(&b, &r);
+        if energy0 == 0.0 {
+            energy0 = s0.abs();
+        }
+        add_free(world, &b, 1.0);
+        let (mut r_new, mut f_new) = evaluate(world);
+        let mut alpha = 1.0;
+        if s.line_search {
+            // Secant line search on s(α) = δu·r(u + α δu): when the full step overshoots
+            // (s(1) of opposite sign and not reduced enough), step to the zero of the secant.
+            let s1 = dot(&b, &r_new);
+            if s1.is_finite() && s0 < 0.0 && s1 > 0.8 * s0.abs() {
+                alpha = (s0 / (s0 - s1)).clamp(0.1, 1.0);
+                add_free(world, &b, alpha - 1.0);
+                let (r2, f2) = evaluate(world);
+                r_new = r2;
+                f_new = f2;
+            }
+        }
+        last_energy = (alpha * s0).abs();
+        r = r_new;
+        fref = f_new;
+    }
+}
