@@ -127,3 +127,12 @@ pub struct InterfacePoints {
     /// Sliding, traction and damage at each point (last evaluation).
     pub out: [InterfacePointOut; 4],
 }
+
+/// Fibre rupture state of a ply element (DESIGN.md 3.5).
+#[derive(Component, Clone, Copy, Debug, Default)]
+pub struct FibreRupture {
+    /// Fibres ruptured (permanent once the increment is committed).
+    pub ruptured: bool,
+    /// Elastic energy released at rupture, booked as dissipation (mJ).
+    pub dissipated_mj: f64,
+}

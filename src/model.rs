@@ -346,6 +346,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
     });
     world.insert_resource(CsvSink::default());
     world.insert_resource(crate::systems::solve::DamageChanged(false));
+    world.insert_resource(crate::systems::damage::PendingDamage::default());
 
     // Entities: plies, ply elements, interface elements.
     let mut ply_entities = Vec::new();

@@ -10,7 +10,7 @@
 //!   Stage::Log           log_history, log_rerun (if converged)
 //!                                                  DamageRound schedule (after each equilibrium)
 //!                                                    DamageStage::EvaluateStress  evaluate_stress
-//!                                                    DamageStage::FibreRupture    (mechanism systems)
+//!                                                    DamageStage::FibreRupture    check_fibre_rupture
 //!                                                    DamageStage::Initiation      check_initiation
 //!                                                    DamageStage::Augment         (augmentation systems)
 //! ```
@@ -142,6 +142,7 @@ pub fn add_schedules(world: &mut World) {
     );
     damage.add_systems((
         systems::stress::evaluate_stress.in_set(DamageStage::EvaluateStress),
+        systems::damage::check_fibre_rupture.in_set(DamageStage::FibreRupture),
         systems::damage::check_initiation.in_set(DamageStage::Initiation),
     ));
     world.add_schedule(damage);
@@ -220,6 +221,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 du = (du * 1.5).min(du_max);
             }
         } else {
+            systems::damage::rollback_pending_damage(world);
             du *= 0.5;
             if du < du_min * (1.0 - 1e-12) {
                 return Termination::NoConvergence(eq.failure.unwrap_or_default());

@@ -3,6 +3,9 @@
 //! * `plies/<k>/mesh` — each ply's deformed mesh (displacements × `output.deformation_scale`),
 //!   one colour per element (σx, blue = compression, red = tension, scaled to the ply's max |σx|);
 //!   plies are laid side by side in y (ply k shifted by −k·1.2·width);
+//! * `plies/<k>/fibre_strain`, `plies/<k>/plastic_shear`, `plies/<k>/initiation_index` — colour
+//!   maps on the undeformed mesh, to the right of the deformed one (ε11/εf diverging, black =
+//!   ruptured; plastic shear strain scaled to 0.02; initiation index f, black where f ≥ 1);
 //! * `interfaces/<k>/damage` — each interface's damage map, colour by the element-mean failure
 //!   index D (grey = intact, yellow → red = process zone, black = failed);
 //! * `curves/*` — time series (nominal stress, displacements, energies, delaminated area);
@@ -12,7 +15,9 @@
 use bevy_ecs::prelude::*;
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
-use crate::components::{ElementAverage, InterfaceElement, InterfacePoints, PlyElement};
+use crate::components::{
+    ElementAverage, FibreRupture, InitiationIndex, InterfaceElement, InterfacePoints, PlyElement,
+};
 use crate::pipeline::Termination;
 use crate::resources::{Case, Dofs, History, Measures, MeshGeometry};
 
@@ -111,10 +116,29 @@ pub fn log_increment(world: &mut World) {
     let width = mesh.modelled_width;
 
     let mut ply_data: Vec<Vec<(usize, f64)>> = vec![Vec::new(); mesh.n_plies];
-    let mut q = world.query::<(&PlyElement, &ElementAverage)>();
-    for (el, avg) in q.iter(world) {
+    // Per ply: (quad, fibre strain ε11, plastic shear, initiation index f, ruptured).
+    let mut maps: Vec<Vec<(usize, f64, f64, f64, bool)>> = vec![Vec::new(); mesh.n_plies];
+    let mut q = world.query::<(
+        &PlyElement,
+        &ElementAverage,
+        &InitiationIndex,
+        &FibreRupture,
+    )>();
+    for (el, avg, f, fr) in q.iter(world) {
         ply_data[el.ply_index].push((el.quad, avg.stress_global[0]));
+        maps[el.ply_index].push((
+            el.quad,
+            avg.strain_local[0],
+            avg.plastic_shear,
+            f.0,
+            fr.ruptured,
+        ));
     }
+    let rupture_strain = case
+        .materials
+        .values()
+        .filter_map(|m| m.fibre_rupture.map(|f| f.strain))
+        .fold(0.035, f64::min);
     let mut if_data: Vec<Vec<(usize, f64, bool)>> =
         vec![Vec::new(); mesh.n_plies.saturating_sub(1)];
     let mut qi = world.query::<(&InterfaceElement, &InterfacePoints)>();
@@ -164,6 +188,42 @@ pub fn log_increment(world: &mut World) {
             &rerun::Scalars::single(smax),
         );
     }
+    // Colour maps on the undeformed mesh, laid out to the right of the deformed mesh:
+    // column 1 fibre strain ε11 / εf (black = ruptured), column 2 plastic shear strain (scaled to
+    // 0.02), column 3 initiation index f (1 = criterion met).
+    let shift = 1.15 * mesh.modelled_length;
+    for (k, data) in maps.iter_mut().enumerate() {
+        data.sort_by_key(|d| d.0);
+        let off = -(k as f64) * 1.2 * width;
+        for (j, name) in ["fibre_strain", "plastic_shear", "initiation_index"]
+            .iter()
+            .enumerate()
+        {
+            let dx = (j + 1) as f64 * shift;
+            let mut pos = Vec::with_capacity(4 * data.len());
+            let mut col = Vec::with_capacity(4 * data.len());
+            for &(q, e11, gp, f, ruptured) in data.iter() {
+                let c = match j {
+                    0 if ruptured => [0, 0, 0, 255],
+                    0 => diverging(e11 / rupture_strain),
+                    1 => damage_colour(gp / 0.02, false),
+                    _ => damage_colour(f.min(1.0), f >= 1.0),
+                };
+                for &n in &mesh.mesh.quads[q] {
+                    let p = mesh.mesh.nodes[n];
+                    pos.push([(p[0] + dx) as f32, (p[1] + off) as f32, 0.0f32]);
+                    col.push(c);
+                }
+            }
+            let tri = triangles(data.len());
+            let _ = rec.log(
+                format!("plies/{k}/{name}"),
+                &rerun::Mesh3D::new(pos)
+                    .with_triangle_indices(tri)
+                    .with_vertex_colors(col),
+            );
+        }
+    }
     for (k, data) in if_data.iter_mut().enumerate() {
         data.sort_by_key(|d| d.0);
         let off = -((mesh.n_plies + k) as f64) * 1.2 * width;
@@ -193,6 +253,8 @@ pub fn log_increment(world: &mut World) {
         ("stored_energy_mj", m.stored_energy_mj),
         ("dissipated_energy_mj", m.dissipated_energy_mj),
         ("delaminated_area_mm2", m.delaminated_area_mm2),
+        ("fibre_ruptures", m.fibre_ruptures as f64),
+        ("plastic_energy_mj", m.plastic_energy_mj),
         ("energy_balance_error", m.energy_balance_error),
     ];
     for (name, v) in scalars {

@@ -185,6 +185,8 @@ pub struct Measures {
     pub plastic_energy_mj: f64,
     /// Energy dissipated by intra-ply cracks (mJ).
     pub crack_energy_mj: f64,
+    /// Energy released by fibre rupture (mJ).
+    pub rupture_energy_mj: f64,
     /// |W − U − D| / W (-).
     pub energy_balance_error: f64,
     /// Interface process-zone area 0 < D < 1 (mm²).

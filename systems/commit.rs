@@ -12,6 +12,7 @@ pub fn commit_state(
     mut load: ResMut<LoadState>,
     mut history: ResMut<History>,
     measures: Res<Measures>,
+    mut pending: ResMut<crate::systems::damage::PendingDamage>,
     mut plies: Query<&mut PlyIntegration>,
     mut interfaces: Query<&mut InterfacePoints>,
 ) {
@@ -29,4 +30,5 @@ pub fn commit_state(
     load.increment += 1;
     history.peak_stress = history.peak_stress.max(measures.nominal_stress_mpa);
     history.rows.push(measures.clone());
+    pending.ruptured.clear();
 }

@@ -7,6 +7,7 @@
 use bevy_ecs::prelude::*;
 
 use crate::components::{ElementAverage, InitiationIndex, PlyElement, PlyParams};
+use crate::systems::solve::DamageChanged;
 
 /// Quadratic initiation index f = (⟨σ22⟩/σ̂n)² + (τ12/τ̂s)² of every ply element with a cohesive law
 /// (σn ⟂ fibres, τs ∥ fibres, compression cannot initiate).
@@ -27,4 +28,80 @@ pub fn check_initiation(
             None => 0.0,
         };
     });
+}
+
+/// Damage changes of the current load level that a rejected attempt must undo (fibre ruptures are
+/// written straight into the committed state so that the re-equilibration sees them).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct PendingDamage {
+    /// Ply elements ruptured during the current increment.
+    pub ruptured: Vec<Entity>,
+}
+
+/// Fibre rupture (DESIGN.md 3.5): a ply element whose element-averaged fibre strain ε11 exceeds
+/// εf loses its fibre modulus for good (E1, ν12 → 10⁻⁶ of their values at every integration
+/// point). The elastic energy released at the fixed strain, ½∫(σ·ε before − σ·ε after) dV, is booked
+/// as rupture dissipation. Sets [`DamageChanged`] so the load level is re-equilibrated.
+pub fn check_fibre_rupture(
+    mesh: Res<crate::resources::MeshGeometry>,
+    plies: Query<(&crate::components::Ply, &PlyParams)>,
+    mut pending: ResMut<PendingDamage>,
+    mut changed: ResMut<DamageChanged>,
+    mut q: Query<(
+        Entity,
+        &PlyElement,
+        &ElementAverage,
+        &mut crate::components::PlyIntegration,
+        &mut crate::components::FibreRupture,
+    )>,
+) {
+    let nodes = &mesh.mesh.nodes;
+    for (e, el, avg, mut ip, mut fr) in q.iter_mut() {
+        let Ok((ply, p)) = plies.get(el.ply) else {
+            continue;
+        };
+        let Some(ef) = p.law.rupture_strain else {
+            continue;
+        };
+        if ip.committed.first().is_some_and(|c| c.ruptured) || avg.strain_local[0] <= ef {
+            continue;
+        }
+        let xy = el.nodes.map(|n| nodes[n]);
+        let ip = &mut *ip;
+        let mut released = 0.0;
+        for k in 0..ip.points.len() {
+            let pt = ip.points[k];
+            let (_, det) = crate::element::physical_derivatives(&xy, pt[0], pt[1]);
+            let dv = pt[2] * det * ply.thickness_mm;
+            let before = ip.trial[k];
+            let mut c = ip.committed[k];
+            c.ruptured = true;
+            let mut after = c;
+            let r = p.law.update(&c, &before.strain, &mut after);
+            let w_before: f64 = (0..3).map(|i| before.stress[i] * before.strain[i]).sum();
+            let w_after: f64 = (0..3).map(|i| r.stress[i] * before.strain[i]).sum();
+            released += 0.5 * (w_before - w_after) * dv;
+            ip.committed[k].ruptured = true;
+            ip.trial[k].ruptured = true;
+        }
+        fr.ruptured = true;
+        fr.dissipated_mj = released;
+        pending.ruptured.push(e);
+        changed.0 = true;
+    }
+}
+
+/// Undoes the damage of a rejected attempt (called by the load stepper before a cut-back).
+pub fn rollback_pending_damage(world: &mut World) {
+    let list = std::mem::take(&mut world.resource_mut::<PendingDamage>().ruptured);
+    for e in list {
+        if let Some(mut ip) = world.get_mut::<crate::components::PlyIntegration>(e) {
+            for c in ip.committed.iter_mut() {
+                c.ruptured = false;
+            }
+        }
+        if let Some(mut fr) = world.get_mut::<crate::components::FibreRupture>(e) {
+            *fr = crate::components::FibreRupture::default();
+        }
+    }
 }

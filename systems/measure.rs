@@ -23,7 +23,12 @@ pub fn measure_response(
     history: Res<History>,
     info: Res<RunInfo>,
     mut m: ResMut<Measures>,
-    plies: Query<(&PlyElement, &PlyIntegration, &EnergyState)>,
+    plies: Query<(
+        &PlyElement,
+        &PlyIntegration,
+        &EnergyState,
+        &crate::components::FibreRupture,
+    )>,
     interfaces: Query<(&InterfaceElement, &InterfacePoints, &EnergyState)>,
 ) {
     let f: f64 = dofs.load_dofs.iter().map(|&d| sys.force[d]).sum();
@@ -51,9 +56,14 @@ pub fn measure_response(
     }
     let (mut stored, mut plastic, mut ex, mut ey, mut vol) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let nodes = &mesh.mesh.nodes;
-    for (el, ip, e) in plies.iter() {
+    let (mut rupture_energy, mut ruptures) = (0.0, 0usize);
+    for (el, ip, e, fr) in plies.iter() {
         stored += e.stored;
         plastic += e.dissipated;
+        if fr.ruptured {
+            ruptures += 1;
+            rupture_energy += fr.dissipated_mj;
+        }
         let xy = el.nodes.map(|n| nodes[n]);
         for (pt, st) in ip.points.iter().zip(&ip.trial) {
             let (_, det) = physical_derivatives(&xy, pt[0], pt[1]);
@@ -76,7 +86,7 @@ pub fn measure_response(
             }
         }
     }
-    let dissipated = plastic + delam;
+    let dissipated = plastic + delam + rupture_energy;
     let stress = f / (mesh.modelled_width * mesh.thickness);
     *m = Measures {
         increment: load.increment + 1,
@@ -93,6 +103,8 @@ pub fn measure_response(
         delamination_energy_mj: delam,
         plastic_energy_mj: plastic,
         crack_energy_mj: 0.0,
+        fibre_ruptures: ruptures,
+        rupture_energy_mj: rupture_energy,
         energy_balance_error: if work.abs() > 1e-300 {
             (work - stored - dissipated).abs() / work.abs()
         } else {

@@ -1,0 +1,112 @@
+//! Benchmark of the elastic DNT system (issue: foundation performance).
+//!
+//! Builds the DNT quarter model of `assets/dnt_baseline.toml` with every damage mechanism off, at
+//! le = 0.2 and 0.1 mm (or the sizes given as arguments), and prints: dofs, non-zeros, pattern
+//! build, symbolic analysis, assembly (element kernels + scatter, median of 5), numeric LDLᵀ
+//! factorization, triangular solve, one full elastic increment, and peak resident memory.
+//!
+//! Run: `cargo run --release --example bench_elastic -- [--threads N] [le ...]`
+//!
+//! 1. load the case and switch the mechanisms off;
+//! 2. build the world (entities, dof map);
+//! 3. run the Newton schedule once (pattern, slots, symbolic analysis, first assembly);
+//! 4. time repeated assemblies, a factorization and a solve;
+//! 5. time one elastic increment through the whole pipeline.
+
+use std::path::Path;
+use std::time::Instant;
+
+use afem::config::CaseConfig;
+use afem::model::build_world;
+use afem::pipeline::{run_load_steps, NewtonIteration};
+use afem::resources::{GlobalSystem, StageTimers};
+
+fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
+        })
+        .map(|kb| kb / 1024.0)
+        .unwrap_or(f64::NAN)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+fn main() {
+    let mut threads = 2;
+    let mut sizes = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        if a == "--threads" {
+            threads = args.next().and_then(|v| v.parse().ok()).unwrap_or(2);
+        } else if let Ok(h) = a.parse::<f64>() {
+            sizes.push(h);
+        }
+    }
+    if sizes.is_empty() {
+        sizes = vec![0.2, 0.1];
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    println!("threads {threads}");
+    println!("le_mm,dofs,free_dofs,nnz,pattern_s,symbolic_s,assembly_s,numeric_s,solve_s,increment_s,peak_rss_mib");
+    for h in sizes {
+        // 1. case
+        let mut case = CaseConfig::load(&path).expect("baseline case");
+        case.mesh.element_size = h;
+        case.mechanisms.delamination = false;
+        case.mechanisms.intra_ply_cracking = false;
+        case.mechanisms.shear_nonlinearity = false;
+        case.mechanisms.fibre_rupture = false;
+        case.load.increments = 1;
+        case.load.max_displacement = 0.02;
+        // 2. world
+        let (mut world, report) = build_world(&case, threads).expect("model");
+        // 3. first Newton schedule run: pattern + symbolic + assembly
+        world.run_schedule(NewtonIteration);
+        let t = *world.resource::<StageTimers>();
+        let nnz = world.resource::<GlobalSystem>().pattern.nnz();
+        // 4. assembly, factorization, solve
+        let mut asm = Vec::new();
+        for _ in 0..5 {
+            let t0 = Instant::now();
+            world.run_schedule(NewtonIteration);
+            asm.push(t0.elapsed().as_secs_f64());
+        }
+        let (numeric, solve) = {
+            let mut sys = world.resource_mut::<GlobalSystem>();
+            let sys = &mut *sys;
+            let solver = sys.solver.as_mut().expect("solver");
+            let t0 = Instant::now();
+            solver.factorize(&sys.values).expect("factorize");
+            let numeric = t0.elapsed().as_secs_f64();
+            let mut b = vec![1.0; solver.n()];
+            let t1 = Instant::now();
+            solver.solve(&sys.values, &mut b).expect("solve");
+            (numeric, t1.elapsed().as_secs_f64())
+        };
+        // 5. one elastic increment through the pipeline (predictor + check iteration)
+        let t0 = Instant::now();
+        let _ = run_load_steps(&mut world, |_| {});
+        let inc = t0.elapsed().as_secs_f64();
+        println!(
+            "{h},{},{},{nnz},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.0}",
+            report.dofs,
+            report.free_dofs,
+            t.pattern,
+            t.symbolic,
+            median(asm),
+            numeric,
+            solve,
+            inc,
+            peak_rss_mib()
+        );
+    }
+}
