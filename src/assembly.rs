@@ -93,11 +93,7 @@ impl SparsePattern {
             row_idx.extend(col.iter().map(|&i| i as usize));
             col_ptr.push(row_idx.len());
         }
-        Self {
-            n,
-            col_ptr,
-            row_idx,
-        }
+        Self { n, col_ptr, row_idx }
     }
 
     /// Number of stored entries.
@@ -124,8 +120,7 @@ impl SparsePattern {
                 } else {
                     out.push(
                         self.find(i as usize, j as usize)
-                            .expect("pattern holds every element entry")
-                            as u32,
+                            .expect("pattern holds every element entry") as u32,
                     );
                 }
             }

@@ -208,9 +208,7 @@ impl ModeLaw {
             });
         }
         if self.plateau < 0.0 {
-            return Err(LawError::NegativePlateau {
-                value: self.plateau,
-            });
+            return Err(LawError::NegativePlateau { value: self.plateau });
         }
         let (d2, d3) = (self.delta2(), self.delta3());
         if d3 <= d2 {
@@ -303,17 +301,11 @@ impl fmt::Display for LawError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             LawError::NotFinite { quantity, value } => {
-                write!(
-                    f,
-                    "{quantity} = {value} {} is not finite",
-                    unit_of(quantity)
-                )
+                write!(f, "{quantity} = {value} {} is not finite", unit_of(quantity))
             }
-            LawError::NotPositive { quantity, value } => write!(
-                f,
-                "{quantity} = {value} {} must be positive",
-                unit_of(quantity)
-            ),
+            LawError::NotPositive { quantity, value } => {
+                write!(f, "{quantity} = {value} {} must be positive", unit_of(quantity))
+            }
             LawError::NegativePlateau { value } => {
                 write!(f, "plateau = {value} mm must be >= 0")
             }
@@ -459,8 +451,7 @@ impl YangCoxLaw {
 
     /// Whether state `state` meets the failure condition: D ≥ 1 or any δmax,i ≥ δ3,i.
     pub fn meets_failure(&self, state: &CohesivePoint) -> bool {
-        self.damage_index(state) >= 1.0
-            || (0..3).any(|i| state.max_separation[i] >= self.modes[i].delta3())
+        self.damage_index(state) >= 1.0 || (0..3).any(|i| state.max_separation[i] >= self.modes[i].delta3())
     }
 }
 
@@ -579,10 +570,7 @@ mod tests {
     const K: f64 = 1e5;
 
     fn triangular() -> YangCoxLaw {
-        YangCoxLaw::with_shear(
-            ModeLaw::triangular(SN, GIC, K),
-            ModeLaw::triangular(TS, GIIC, K),
-        )
+        YangCoxLaw::with_shear(ModeLaw::triangular(SN, GIC, K), ModeLaw::triangular(TS, GIIC, K))
     }
 
     fn plateau() -> YangCoxLaw {
@@ -647,12 +635,7 @@ mod tests {
 
         /// Linear ramp to `target` in `n` steps, the last one exactly on `target`; calls `f`
         /// after every step.
-        fn ramp_with(
-            &mut self,
-            target: [f64; 3],
-            n: usize,
-            mut f: impl FnMut(&Self, &CohesiveResponse),
-        ) {
+        fn ramp_with(&mut self, target: [f64; 3], n: usize, mut f: impl FnMut(&Self, &CohesiveResponse)) {
             let start = self.sep;
             for k in 1..=n {
                 let a = k as f64 / n as f64;
@@ -685,12 +668,7 @@ mod tests {
             law.check().unwrap();
             for m in law.modes {
                 assert!(rel(m.delta1(), m.strength / m.stiffness) < 1e-15);
-                assert!(
-                    rel(
-                        m.delta3(),
-                        2.0 * m.toughness / m.strength - m.delta2() + m.delta1()
-                    ) < 1e-12
-                );
+                assert!(rel(m.delta3(), 2.0 * m.toughness / m.strength - m.delta2() + m.delta1()) < 1e-12);
                 // Area of the trapezoid equals Γ.
                 let area = 0.5 * m.strength * (m.delta3() + m.delta2() - m.delta1());
                 assert!(rel(area, m.toughness) < 1e-14);
@@ -789,12 +767,7 @@ mod tests {
     /// 3. Mixed-mode proportional loading fails exactly when D crosses 1.
     #[test]
     fn mixed_mode_failure_on_d_equal_one() {
-        let dirs = [
-            [1.0, 1.5, 0.0],
-            [1.0, 1.5, -0.8],
-            [0.0, -1.0, 1.0],
-            [1.0, 0.0, 3.0],
-        ];
+        let dirs = [[1.0, 1.5, 0.0], [1.0, 1.5, -0.8], [0.0, -1.0, 1.0], [1.0, 0.0, 3.0]];
         let virgin = CohesivePoint::default();
         for law in laws() {
             for dir in dirs {
@@ -814,11 +787,7 @@ mod tests {
                 }
                 let (r_lo, r_hi) = (at(lo), at(hi));
                 assert!(!r_lo.state.failed && r_hi.state.failed);
-                assert!(
-                    (r_hi.damage_index - 1.0).abs() <= 1e-9,
-                    "D = {}",
-                    r_hi.damage_index
-                );
+                assert!((r_hi.damage_index - 1.0).abs() <= 1e-9, "D = {}", r_hi.damage_index);
                 assert!((r_lo.damage_index - 1.0).abs() <= 1e-9);
                 assert!(r_hi.damage_index >= 1.0 && r_lo.damage_index < 1.0);
                 // Failure came from D, not from a δ3 (mixed mode reaches D = 1 first).
@@ -919,9 +888,7 @@ mod tests {
             let m = law.modes[1];
             if m.plateau > 0.0 {
                 let dmax = m.delta1() + 0.5 * m.plateau;
-                let state = law
-                    .evaluate(&CohesivePoint::default(), along(1, dmax))
-                    .state;
+                let state = law.evaluate(&CohesivePoint::default(), along(1, dmax)).state;
                 let r = law.evaluate(&state, along(1, 0.25 * dmax));
                 assert!(rel(r.traction[1], m.strength * 0.25) < 1e-12);
                 assert!(rel(r.tangent[1], m.strength / dmax) < 1e-12);
@@ -941,12 +908,7 @@ mod tests {
                 assert_eq!(r.tangent[0], kn);
                 assert_eq!(r.state, virgin);
                 assert_eq!(r.damage_index, 0.0);
-                assert!(
-                    rel(
-                        law.stored_energy(&r.state, [dn, 0.0, 0.0]),
-                        0.5 * kn * dn * dn
-                    ) < 1e-15
-                );
+                assert!(rel(law.stored_energy(&r.state, [dn, 0.0, 0.0]), 0.5 * kn * dn * dn) < 1e-15);
                 assert_eq!(law.dissipated_energy(&r.state), 0.0);
             }
             // Compression with shear: shear unaffected (mode separated).
@@ -971,19 +933,12 @@ mod tests {
             assert_eq!(r.tangent, [kn, 0.0, 0.0]);
             assert_eq!(r.traction[1..], [0.0, 0.0]);
             assert_eq!(r.state.max_separation[0], failed.max_separation[0]);
-            assert!(
-                rel(
-                    law.stored_energy(&r.state, [-2e-3, 1e-3, 1e-3]),
-                    0.5 * kn * 4e-6
-                ) < 1e-15
-            );
+            assert!(rel(law.stored_energy(&r.state, [-2e-3, 1e-3, 1e-3]), 0.5 * kn * 4e-6) < 1e-15);
             let r = law.evaluate(&failed, [1e-4, 0.0, 0.0]);
             assert_eq!(r.traction, [0.0; 3]);
             assert_eq!(r.tangent, [0.0; 3]);
             // Failed by shear: compressive contact still acts.
-            let failed_ii = law
-                .evaluate(&virgin, [0.0, 2.0 * law.modes[1].delta3(), 0.0])
-                .state;
+            let failed_ii = law.evaluate(&virgin, [0.0, 2.0 * law.modes[1].delta3(), 0.0]).state;
             assert!(failed_ii.failed);
             let r = law.evaluate(&failed_ii, [-1e-3, 0.0, 0.0]);
             assert!(rel(r.traction[0], -kn * 1e-3) < 1e-15);
@@ -1024,9 +979,7 @@ mod tests {
                             along(mode, sg * (d1 + 0.5 * m.plateau)),
                             format!("{name} m{mode} plateau {sg}"),
                         ));
-                        let st = law
-                            .evaluate(&virgin, along(mode, d1 + 0.7 * m.plateau))
-                            .state;
+                        let st = law.evaluate(&virgin, along(mode, d1 + 0.7 * m.plateau)).state;
                         cases.push((
                             law,
                             st,
@@ -1052,10 +1005,7 @@ mod tests {
             }
             let n = law.modes[0];
             let st = law
-                .evaluate(
-                    &virgin,
-                    [n.delta2() + 0.5 * (n.delta3() - n.delta2()), 0.0, 0.0],
-                )
+                .evaluate(&virgin, [n.delta2() + 0.5 * (n.delta3() - n.delta2()), 0.0, 0.0])
                 .state;
             cases.push((
                 law,
@@ -1109,10 +1059,7 @@ mod tests {
         }
         // The branches were really exercised: softening tangents are negative, plateau zero.
         let m = tri.modes[0];
-        let r = tri.evaluate(
-            &virgin,
-            [m.delta1() + 0.5 * (m.delta3() - m.delta1()), 0.0, 0.0],
-        );
+        let r = tri.evaluate(&virgin, [m.delta1() + 0.5 * (m.delta3() - m.delta1()), 0.0, 0.0]);
         assert!(r.tangent[0] < 0.0);
         let m = pla.modes[1];
         let r = pla.evaluate(&virgin, [0.0, -(m.delta1() + 0.5 * m.plateau), 0.0]);
@@ -1196,10 +1143,7 @@ mod tests {
             "{msg}"
         );
         assert!(std::error::Error::source(&e).is_some());
-        let msg = ModeLaw::triangular(SN, GIC, 1000.0)
-            .check()
-            .unwrap_err()
-            .to_string();
+        let msg = ModeLaw::triangular(SN, GIC, 1000.0).check().unwrap_err().to_string();
         assert!(
             msg.contains("delta3") && msg.contains("stiffness") && msg.contains("2.88e4"),
             "{msg}"

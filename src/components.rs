@@ -7,7 +7,7 @@
 use bevy_ecs::prelude::*;
 
 use crate::cohesive::CohesivePoint;
-use crate::element::{InterfacePointOut, ParentPoint};
+use crate::element::{IfPoint, InterfacePointOut, ParentPoint, SegmentPointOut};
 use crate::material::{PlyLaw, PlyPoint};
 
 /// A ply of the modelled stack.
@@ -117,15 +117,149 @@ pub struct InterfaceElement {
     pub nodes: [usize; 4],
 }
 
-/// Cohesive state of an interface element's 2×2 integration points.
+/// Integration points of an interface element and their cohesive states: 2×2 Gauss over uncut
+/// plies, or points on the overlay of the partitions of cut ply elements above and below.
 #[derive(Component, Clone, Debug, Default)]
 pub struct InterfacePoints {
+    /// Points (parent coordinates, weight, source mathematical elements).
+    pub points: Vec<IfPoint>,
+    /// Length of the lower ply's dof block (8, or 16 when that ply element is cut).
+    pub lower_len: usize,
     /// Committed states.
-    pub committed: [CohesivePoint; 4],
+    pub committed: Vec<CohesivePoint>,
     /// Trial states.
-    pub trial: [CohesivePoint; 4],
+    pub trial: Vec<CohesivePoint>,
     /// Sliding, traction and damage at each point (last evaluation).
-    pub out: [InterfacePointOut; 4],
+    pub out: Vec<InterfacePointOut>,
+}
+
+impl InterfacePoints {
+    /// 2×2 Gauss points over two uncut plies, virgin states.
+    pub fn gauss() -> Self {
+        let points = crate::element::interface_gauss();
+        let n = points.len();
+        Self {
+            points,
+            lower_len: 8,
+            committed: vec![CohesivePoint::default(); n],
+            trial: vec![CohesivePoint::default(); n],
+            out: vec![InterfacePointOut::default(); n],
+        }
+    }
+}
+
+/// Kind of an intra-ply crack, by the ply's fibre angle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+pub enum CrackKind {
+    /// In a 90° ply (fibres across the load).
+    Transverse,
+    /// In a 0° ply (fibres along the load).
+    Splitting,
+    /// Any other angle.
+    OffAxis,
+}
+
+/// End of a crack instance: the last cut element, the edge the crack leaves it through and the
+/// exit point; `neighbour` is the element across that edge (None on a free or symmetry boundary).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CrackTip {
+    /// Quad index of the end element.
+    pub quad: usize,
+    /// Local edge index (edge k joins nodes k, k+1).
+    pub edge: usize,
+    /// Exit point (mm).
+    pub point: [f64; 2],
+    /// Quad across the edge, if any.
+    pub neighbour: Option<usize>,
+}
+
+/// A crack instance (an entity): a straight chain of cut elements of one ply along its fibres.
+#[derive(Component, Clone, Debug)]
+pub struct CrackInstance {
+    /// Owning ply entity.
+    pub ply: Entity,
+    /// Ply index.
+    pub ply_index: usize,
+    /// Kind.
+    pub kind: CrackKind,
+    /// Cut ply-element entities in order from tip 0 to tip 1.
+    pub elements: Vec<Entity>,
+    /// Quads of `elements`.
+    pub quads: Vec<usize>,
+    /// The two ends.
+    pub tips: [CrackTip; 2],
+    /// The crack's ghost-node set entity.
+    pub ghosts: Entity,
+    /// Increment at which it started.
+    pub born_increment: usize,
+}
+
+/// One ghost copy of a physical node for a crack.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GhostNode {
+    /// Side of the physical node: −1 (Ω1) or +1 (Ω2); the ghost serves the other side's ME.
+    pub side: i8,
+    /// Ghost dofs (x, y), or None while tied to the physical node (on a tip edge).
+    pub dofs: Option<[usize; 2]>,
+}
+
+/// The ghost-node set of a crack instance (an entity): physical node → ghost.
+#[derive(Component, Clone, Debug, Default)]
+pub struct GhostNodeSet {
+    /// The crack it belongs to.
+    pub crack: Option<Entity>,
+    /// Ghost per mesh node.
+    pub nodes: std::collections::BTreeMap<usize, GhostNode>,
+}
+
+/// Marks a cut ply element: its crack, node sides, the segment and the split of its
+/// integration points between ME1 (first `split` points, Ω1) and ME2 (the rest, Ω2).
+#[derive(Component, Clone, Debug)]
+pub struct CutElement {
+    /// Crack instance entity.
+    pub crack: Entity,
+    /// Cohesive segment entity.
+    pub segment: Entity,
+    /// Node sides (−1 Ω1, +1 Ω2).
+    pub side: [i8; 4],
+    /// Number of ME1 integration points.
+    pub split: usize,
+    /// Sub-domain polygons Ω1, Ω2 (mm).
+    pub poly: [Vec<[f64; 2]>; 2],
+}
+
+/// A cohesive segment (an entity): the crack inside one cut element.
+#[derive(Component, Clone, Debug)]
+pub struct CohesiveSegment {
+    /// Cut ply element entity.
+    pub element: Entity,
+    /// Crack instance entity.
+    pub crack: Entity,
+    /// Ply index.
+    pub ply_index: usize,
+    /// End points (mm).
+    pub a: [f64; 2],
+    /// End point (mm).
+    pub b: [f64; 2],
+    /// Unit normal n (from Ω1 to Ω2).
+    pub normal: [f64; 2],
+    /// Unit tangent s (fibre direction).
+    pub tangent: [f64; 2],
+    /// Ply thickness (mm).
+    pub thickness: f64,
+}
+
+/// Integration points of a cohesive segment and their states.
+#[derive(Component, Clone, Debug, Default)]
+pub struct SegmentPoints {
+    /// (ξ, η, weight·length) in the cut element's parent domain.
+    pub points: Vec<[f64; 3]>,
+    /// Committed states.
+    pub committed: Vec<CohesivePoint>,
+    /// Trial states.
+    pub trial: Vec<CohesivePoint>,
+    /// Outputs of the last evaluation.
+    pub out: Vec<SegmentPointOut>,
 }
 
 /// Fibre rupture state of a ply element (DESIGN.md 3.5).

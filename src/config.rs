@@ -262,6 +262,59 @@ impl Default for MechanismsConfig {
     }
 }
 
+/// Intra-ply cracking (A-FEM) controls (DESIGN.md 3.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CrackingConfig {
+    /// Initial stiffness of the intra-ply crack cohesive law, modes I and II (N/mm³). It makes the
+    /// law nearly rigid before softening (the crack is inserted at the peak stress). Default 1e7.
+    #[serde(default = "default_crack_stiffness")]
+    pub stiffness: f64,
+    /// Snap tolerance as a fraction of the shortest element edge (-): a crack line closer than
+    /// this to a node is moved off it, so no sub-domain is a sliver. Default 0.02.
+    #[serde(default = "default_snap")]
+    pub snap: f64,
+    /// Gauss points per cohesive segment (1–4). Default 3.
+    #[serde(default = "default_segment_points")]
+    pub segment_points: usize,
+    /// Single pre-placed crack mode: the only crack allowed starts in the element of ply
+    /// `single_crack_ply` that contains this point (mm), and may only grow from there.
+    #[serde(default)]
+    pub single_crack_at: Option<[f64; 2]>,
+    /// Ply of the single pre-placed crack.
+    #[serde(default)]
+    pub single_crack_ply: usize,
+    /// Largest number of elements augmented in one damage round (-). Default 50.
+    #[serde(default = "default_max_insertions")]
+    pub max_insertions_per_round: usize,
+}
+
+fn default_crack_stiffness() -> f64 {
+    1e7
+}
+fn default_snap() -> f64 {
+    0.02
+}
+fn default_segment_points() -> usize {
+    3
+}
+fn default_max_insertions() -> usize {
+    50
+}
+
+impl Default for CrackingConfig {
+    fn default() -> Self {
+        Self {
+            stiffness: default_crack_stiffness(),
+            snap: default_snap(),
+            segment_points: default_segment_points(),
+            single_crack_at: None,
+            single_crack_ply: 0,
+            max_insertions_per_round: default_max_insertions(),
+        }
+    }
+}
+
 /// Boundary conditions of a strip (the DNT quarter model's are fixed by its symmetry).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -449,6 +502,9 @@ pub struct CaseConfig {
     /// Mechanism switches.
     #[serde(default)]
     pub mechanisms: MechanismsConfig,
+    /// Intra-ply cracking controls.
+    #[serde(default)]
+    pub cracking: CrackingConfig,
     /// Boundary conditions (strips).
     #[serde(default)]
     pub boundary: BoundaryConfig,
@@ -471,18 +527,8 @@ struct Check<'a> {
 }
 
 impl Check<'_> {
-    fn range(
-        &self,
-        field: &str,
-        v: f64,
-        lo: f64,
-        hi: f64,
-        lo_open: bool,
-        hi_open: bool,
-    ) -> Result<(), ConfigError> {
-        let ok = v.is_finite()
-            && (if lo_open { v > lo } else { v >= lo })
-            && (if hi_open { v < hi } else { v <= hi });
+    fn range(&self, field: &str, v: f64, lo: f64, hi: f64, lo_open: bool, hi_open: bool) -> Result<(), ConfigError> {
+        let ok = v.is_finite() && (if lo_open { v > lo } else { v >= lo }) && (if hi_open { v < hi } else { v <= hi });
         if ok {
             Ok(())
         } else {
@@ -499,11 +545,7 @@ impl Check<'_> {
                     format!("{x}")
                 }
             };
-            Err(self.invalid(
-                field,
-                format!("{v}"),
-                format!("{l}{}, {}{h}", fmt(lo), fmt(hi)),
-            ))
+            Err(self.invalid(field, format!("{v}"), format!("{l}{}, {}{h}", fmt(lo), fmt(hi))))
         }
     }
     fn positive(&self, field: &str, v: f64) -> Result<(), ConfigError> {
@@ -545,11 +587,10 @@ impl CaseConfig {
         for f in &case.material_files {
             let mpath = dir.join(f);
             let mtext = read(&mpath)?;
-            let card: BTreeMap<String, MaterialConfig> =
-                toml::from_str(&mtext).map_err(|e| ConfigError::Parse {
-                    file: mpath.clone(),
-                    message: e.to_string(),
-                })?;
+            let card: BTreeMap<String, MaterialConfig> = toml::from_str(&mtext).map_err(|e| ConfigError::Parse {
+                file: mpath.clone(),
+                message: e.to_string(),
+            })?;
             for (name, m) in card {
                 Check { file: &mpath }.material(&name, &m)?;
                 merged.insert(name, m);
@@ -590,22 +631,8 @@ impl CaseConfig {
             } => {
                 c.positive("geometry.width", *width)?;
                 c.positive("geometry.length", *length)?;
-                c.range(
-                    "geometry.notch_depth",
-                    *notch_depth,
-                    0.0,
-                    width / 2.0,
-                    true,
-                    true,
-                )?;
-                c.range(
-                    "geometry.notch_angle_deg",
-                    *notch_angle_deg,
-                    0.0,
-                    180.0,
-                    true,
-                    true,
-                )?;
+                c.range("geometry.notch_depth", *notch_depth, 0.0, width / 2.0, true, true)?;
+                c.range("geometry.notch_angle_deg", *notch_angle_deg, 0.0, 180.0, true, true)?;
                 let flank = notch_depth * (notch_angle_deg.to_radians() / 2.0).tan();
                 c.range(
                     "mesh.refine_length",
@@ -687,22 +714,37 @@ impl CaseConfig {
                 )?;
             }
             if lp.is_empty() {
-                return Err(c.invalid(
-                    "boundary.loaded_plies",
-                    "[]".into(),
-                    "at least one ply index".into(),
-                ));
+                return Err(c.invalid("boundary.loaded_plies", "[]".into(), "at least one ply index".into()));
             }
         }
-        c.positive("load.max_displacement", self.load.max_displacement)?;
+        c.positive("cracking.stiffness", self.cracking.stiffness)?;
+        c.range("cracking.snap", self.cracking.snap, 0.0, 0.2, true, false)?;
         c.range(
-            "load.increments",
-            self.load.increments as f64,
+            "cracking.segment_points",
+            self.cracking.segment_points as f64,
             1.0,
-            1e7,
+            4.0,
             false,
             false,
         )?;
+        c.range(
+            "cracking.single_crack_ply",
+            self.cracking.single_crack_ply as f64,
+            0.0,
+            (self.plies.len().max(1) - 1) as f64,
+            false,
+            false,
+        )?;
+        c.range(
+            "cracking.max_insertions_per_round",
+            self.cracking.max_insertions_per_round as f64,
+            1.0,
+            1e6,
+            false,
+            false,
+        )?;
+        c.positive("load.max_displacement", self.load.max_displacement)?;
+        c.range("load.increments", self.load.increments as f64, 1.0, 1e7, false, false)?;
         c.range(
             "load.min_increment_fraction",
             self.load.min_increment_fraction,
@@ -788,8 +830,13 @@ impl Check<'_> {
         self.positive(&f("e2"), m.e2)?;
         self.positive(&f("g12"), m.g12)?;
         let lim = (m.e1 / m.e2).sqrt();
-        self.range(&f("nu12"), m.nu12, -lim, lim, true, true)
-            .map_err(|_| self.invalid(&f("nu12"), format!("{}", m.nu12), format!("|nu12| < sqrt(e1/e2) = {lim:.4} (nu12^2 < E1/E2 for a positive-definite stiffness)")))?;
+        self.range(&f("nu12"), m.nu12, -lim, lim, true, true).map_err(|_| {
+            self.invalid(
+                &f("nu12"),
+                format!("{}", m.nu12),
+                format!("|nu12| < sqrt(e1/e2) = {lim:.4} (nu12^2 < E1/E2 for a positive-definite stiffness)"),
+            )
+        })?;
         self.range(&f("nu23"), m.nu23, -1.0, 1.0, true, true)?;
         if let Some(ro) = &m.shear_nonlinearity {
             self.positive(&f("shear_nonlinearity.tau0"), ro.tau0)?;

@@ -64,10 +64,7 @@ pub fn physical_derivatives(xy: &[[f64; 2]; 4], xi: f64, eta: f64) -> ([[f64; 4]
         j[1][1] += dn[1][a] * xy[a][1];
     }
     let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-    let inv = [
-        [j[1][1] / det, -j[0][1] / det],
-        [-j[1][0] / det, j[0][0] / det],
-    ];
+    let inv = [[j[1][1] / det, -j[0][1] / det], [-j[1][0] / det, j[0][0] / det]];
     let mut d = [[0.0; 4]; 2];
     for a in 0..4 {
         d[0][a] = inv[0][0] * dn[0][a] + inv[0][1] * dn[1][a];
@@ -129,9 +126,7 @@ pub fn quad4_ply(
         let mut db = [[0.0; 8]; 3];
         for i in 0..3 {
             for c in 0..8 {
-                db[i][c] = r.tangent[i * 3] * b[0][c]
-                    + r.tangent[i * 3 + 1] * b[1][c]
-                    + r.tangent[i * 3 + 2] * b[2][c];
+                db[i][c] = r.tangent[i * 3] * b[0][c] + r.tangent[i * 3 + 1] * b[1][c] + r.tangent[i * 3 + 2] * b[2][c];
             }
         }
         for a in 0..8 {
@@ -169,32 +164,71 @@ pub struct InterfacePointOut {
     pub damage: f64,
 }
 
-/// Interface element over one in-plane quad between a lower and an upper ply.
+/// Integration point of an interface element: parent coordinates, weight (physical weight =
+/// `w · det J`), and which mathematical element of the lower and upper ply supplies the
+/// displacement there (0 = ME1 / uncut, 1 = ME2).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct IfPoint {
+    /// Parent ξ.
+    pub xi: f64,
+    /// Parent η.
+    pub eta: f64,
+    /// Weight.
+    pub w: f64,
+    /// Lower ply mathematical element (0 or 1).
+    pub lower_me: u8,
+    /// Upper ply mathematical element (0 or 1).
+    pub upper_me: u8,
+}
+
+/// The 2×2 Gauss points of an interface over two uncut ply elements.
+pub fn interface_gauss() -> Vec<IfPoint> {
+    GAUSS_2X2
+        .iter()
+        .map(|p| IfPoint {
+            xi: p[0],
+            eta: p[1],
+            w: p[2],
+            lower_me: 0,
+            upper_me: 0,
+        })
+        .collect()
+}
+
+/// Interface element over one in-plane quad between a lower and an upper ply, general form.
 ///
-/// Dof order of `u`, `k` (16×16 row-major) and `f`: the 8 lower-ply dofs then the 8 upper-ply
-/// dofs of the quad's nodes. Writes trial states and per-point outputs; returns energies.
+/// Local dofs: the lower ply block (8 dofs, or 16 = [ME1 | ME2] when the lower ply element is cut,
+/// `lower_len`), then the upper block (8 or 16). At point g the sliding is
+/// `Δ = Σ_a N_a (u_upper,a − u_lower,a)` with each ply's displacement taken from the mathematical
+/// element that covers g (DESIGN.md 3.3, interfaces over a cut element). `k` is n×n row-major with
+/// n = `u.len()`. Writes trial states and per-point outputs; returns energies.
 #[allow(clippy::too_many_arguments)]
-pub fn quad4_interface(
+pub fn interface_kernel(
     xy: &[[f64; 2]; 4],
-    u: &[f64; 16],
+    u: &[f64],
+    lower_len: usize,
+    points: &[IfPoint],
     law: InterfaceLaw<'_>,
-    committed: &[CohesivePoint; 4],
-    trial: &mut [CohesivePoint; 4],
-    out: &mut [InterfacePointOut; 4],
-    k: &mut [f64; 256],
-    f: &mut [f64; 16],
+    committed: &[CohesivePoint],
+    trial: &mut [CohesivePoint],
+    out: &mut [InterfacePointOut],
+    k: &mut [f64],
+    f: &mut [f64],
 ) -> ElementEnergy {
-    k.fill(0.0);
-    f.fill(0.0);
+    let n = u.len();
+    k[..n * n].fill(0.0);
+    f[..n].fill(0.0);
     let mut energy = ElementEnergy::default();
-    for (p, pt) in GAUSS_2X2.iter().enumerate() {
-        let n = shape(pt[0], pt[1]);
-        let (_, det) = physical_derivatives(xy, pt[0], pt[1]);
-        let da = pt[2] * det;
+    for (p, pt) in points.iter().enumerate() {
+        let sh = shape(pt.xi, pt.eta);
+        let (_, det) = physical_derivatives(xy, pt.xi, pt.eta);
+        let da = pt.w * det;
+        let lo = 8 * pt.lower_me as usize;
+        let up = lower_len + 8 * pt.upper_me as usize;
         let mut s = [0.0; 2];
         for a in 0..4 {
             for c in 0..2 {
-                s[c] += n[a] * (u[8 + 2 * a + c] - u[2 * a + c]);
+                s[c] += sh[a] * (u[up + 2 * a + c] - u[lo + 2 * a + c]);
             }
         }
         let (t, kt, stored, dissipated, damage) = match law {
@@ -225,16 +259,124 @@ pub fn quad4_interface(
         energy.dissipated += dissipated * da;
         for a in 0..4 {
             for c in 0..2 {
-                let fa = n[a] * t[c] * da;
-                f[2 * a + c] -= fa;
-                f[8 + 2 * a + c] += fa;
+                let fa = sh[a] * t[c] * da;
+                f[lo + 2 * a + c] -= fa;
+                f[up + 2 * a + c] += fa;
                 for b in 0..4 {
-                    let kab = n[a] * n[b] * kt[c] * da;
+                    let kab = sh[a] * sh[b] * kt[c] * da;
                     let (ia, ib) = (2 * a + c, 2 * b + c);
-                    k[ia * 16 + ib] += kab;
-                    k[(8 + ia) * 16 + 8 + ib] += kab;
-                    k[ia * 16 + 8 + ib] -= kab;
-                    k[(8 + ia) * 16 + ib] -= kab;
+                    k[(lo + ia) * n + lo + ib] += kab;
+                    k[(up + ia) * n + up + ib] += kab;
+                    k[(lo + ia) * n + up + ib] -= kab;
+                    k[(up + ia) * n + lo + ib] -= kab;
+                }
+            }
+        }
+    }
+    energy
+}
+
+/// Interface element over one in-plane quad between two uncut plies (2×2 Gauss); dof order: the 8
+/// lower-ply dofs then the 8 upper-ply dofs. See [`interface_kernel`].
+#[allow(clippy::too_many_arguments)]
+pub fn quad4_interface(
+    xy: &[[f64; 2]; 4],
+    u: &[f64; 16],
+    law: InterfaceLaw<'_>,
+    committed: &[CohesivePoint; 4],
+    trial: &mut [CohesivePoint; 4],
+    out: &mut [InterfacePointOut; 4],
+    k: &mut [f64; 256],
+    f: &mut [f64; 16],
+) -> ElementEnergy {
+    interface_kernel(xy, u, 8, &interface_gauss(), law, committed, trial, out, k, f)
+}
+
+/// Output of one cohesive-segment point.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SegmentPointOut {
+    /// Opening δn and sliding δs in the crack frame (mm).
+    pub separation: [f64; 2],
+    /// Tractions (σn, τs) (MPa).
+    pub traction: [f64; 2],
+    /// Failure index D.
+    pub damage: f64,
+}
+
+/// Cohesive segment of a cut ply element (A-FEM, DESIGN.md 3.3): jump `w = N (d2 − d1)` at points
+/// on Γc, separations `δn = w·n`, `δs = w·s` in the crack frame (n normal, s along the crack),
+/// tractions from the law (modes I, II), and with `R = [n; s]`, thickness t:
+///
+/// ```text
+/// f1 = −∫Γ Nᵀ Rᵀ T t dΓ,  f2 = +∫Γ Nᵀ Rᵀ T t dΓ,
+/// K11 = K22 = ∫Γ Nᵀ Rᵀ Dcoh R N t dΓ,  K12 = K21 = −K11.
+/// ```
+///
+/// `points` are (ξ, η, weight·length). Local dofs `[d1 (8) | d2 (8)]`; `k` 16×16 row-major.
+#[allow(clippy::too_many_arguments)]
+pub fn crack_segment(
+    u: &[f64; 16],
+    normal: [f64; 2],
+    tangent: [f64; 2],
+    thickness: f64,
+    points: &[[f64; 3]],
+    law: &dyn CohesiveLaw,
+    committed: &[CohesivePoint],
+    trial: &mut [CohesivePoint],
+    out: &mut [SegmentPointOut],
+    k: &mut [f64],
+    f: &mut [f64],
+) -> ElementEnergy {
+    k[..256].fill(0.0);
+    f[..16].fill(0.0);
+    let mut energy = ElementEnergy::default();
+    for (p, pt) in points.iter().enumerate() {
+        let sh = shape(pt[0], pt[1]);
+        let dl = pt[2] * thickness;
+        let mut w = [0.0; 2];
+        for a in 0..4 {
+            for c in 0..2 {
+                w[c] += sh[a] * (u[8 + 2 * a + c] - u[2 * a + c]);
+            }
+        }
+        let sep = [
+            w[0] * normal[0] + w[1] * normal[1],
+            w[0] * tangent[0] + w[1] * tangent[1],
+            0.0,
+        ];
+        let r = law.evaluate(&committed[p], sep);
+        trial[p] = r.state;
+        out[p] = SegmentPointOut {
+            separation: [sep[0], sep[1]],
+            traction: [r.traction[0], r.traction[1]],
+            damage: r.damage_index,
+        };
+        energy.stored += law.stored_energy(&r.state, sep) * dl;
+        energy.dissipated += law.dissipated_energy(&r.state) * dl;
+        let t = [
+            r.traction[0] * normal[0] + r.traction[1] * tangent[0],
+            r.traction[0] * normal[1] + r.traction[1] * tangent[1],
+        ];
+        let mut d = [[0.0; 2]; 2];
+        for i in 0..2 {
+            for j in 0..2 {
+                d[i][j] = r.tangent[0] * normal[i] * normal[j] + r.tangent[1] * tangent[i] * tangent[j];
+            }
+        }
+        for a in 0..4 {
+            for i in 0..2 {
+                let fa = sh[a] * t[i] * dl;
+                f[2 * a + i] -= fa;
+                f[8 + 2 * a + i] += fa;
+                for b in 0..4 {
+                    for j in 0..2 {
+                        let kab = sh[a] * sh[b] * d[i][j] * dl;
+                        let (ia, jb) = (2 * a + i, 2 * b + j);
+                        k[ia * 16 + jb] += kab;
+                        k[(8 + ia) * 16 + 8 + jb] += kab;
+                        k[ia * 16 + 8 + jb] -= kab;
+                        k[(8 + ia) * 16 + jb] -= kab;
+                    }
                 }
             }
         }

@@ -15,6 +15,7 @@ pub mod assembly;
 pub mod cohesive;
 pub mod components;
 pub mod config;
+pub mod cut;
 pub mod element;
 pub mod material;
 pub mod mesh;

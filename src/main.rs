@@ -11,11 +11,7 @@ use afem::resources::Measures;
 use afem::run::{run_case, RunError, RunOptions};
 
 #[derive(Parser)]
-#[command(
-    name = "afem",
-    version,
-    about = "A-FEM fracture simulation of laminated composites"
-)]
+#[command(name = "afem", version, about = "A-FEM fracture simulation of laminated composites")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -96,7 +92,10 @@ fn main() -> ExitCode {
                         r.refined_size.1, r.refined_size.0
                     );
                     for (i, z) in r.zone_lengths.iter().enumerate() {
-                        println!("ply {i}: cohesive-zone length estimate mode I {:.3} mm, mode II {:.3} mm", z[0], z[1]);
+                        println!(
+                            "ply {i}: cohesive-zone length estimate mode I {:.3} mm, mode II {:.3} mm",
+                            z[0], z[1]
+                        );
                     }
                     for w in &r.warnings {
                         println!("warning: {w}");
@@ -136,22 +135,13 @@ fn main() -> ExitCode {
                 eprintln!("afem: invalid input (command-line override): {e}");
                 return ExitCode::from(EXIT_INPUT);
             }
-            let threads = threads.unwrap_or_else(|| {
-                std::thread::available_parallelism()
-                    .map(|n| n.get())
-                    .unwrap_or(1)
-            });
+            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&case.name));
-            let _ = ctrlc::set_handler(|| {
-                afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst)
-            });
+            let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
             let bar = if quiet {
                 indicatif::ProgressBar::hidden()
             } else {
-                let b = indicatif::ProgressBar::with_draw_target(
-                    Some(1000),
-                    indicatif::ProgressDrawTarget::stderr(),
-                );
+                let b = indicatif::ProgressBar::with_draw_target(Some(1000), indicatif::ProgressDrawTarget::stderr());
                 b.set_style(
                     indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] U {msg}")
                         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
@@ -169,10 +159,7 @@ fn main() -> ExitCode {
                 bar.set_position((1000.0 * m.applied_displacement_mm / umax) as u64);
                 bar.set_message(format!(
                     "{:.4} mm  σ {:.1} MPa  inc {}  it {}",
-                    m.applied_displacement_mm,
-                    m.nominal_stress_mpa,
-                    m.increment,
-                    m.newton_iterations
+                    m.applied_displacement_mm, m.nominal_stress_mpa, m.increment, m.newton_iterations
                 ));
             });
             bar.finish_and_clear();

@@ -111,12 +111,7 @@ impl PlyLaw {
 
     /// Constitutive update: from the committed point and the global strain, the trial point and
     /// the response. Pure and allocation free.
-    pub fn update(
-        &self,
-        committed: &PlyPoint,
-        strain: &[f64; 3],
-        trial: &mut PlyPoint,
-    ) -> PlyResponse {
+    pub fn update(&self, committed: &PlyPoint, strain: &[f64; 3], trial: &mut PlyPoint) -> PlyResponse {
         let t = self.strain_rotation();
         let el = mat3_vec(&t, strain);
         let ruptured = committed.ruptured;
@@ -126,12 +121,7 @@ impl PlyLaw {
         let (tau, dtau, shear_state, dissipated) = match &self.shear {
             Some(ro) => {
                 let r = ro.return_map(&committed.shear, el[2]);
-                (
-                    r.stress,
-                    r.tangent,
-                    r.state,
-                    ro.dissipation(r.state.accumulated),
-                )
+                (r.stress, r.tangent, r.state, ro.dissipation(r.state.accumulated))
             }
             None => (self.g12 * el[2], self.g12, committed.shear, 0.0),
         };

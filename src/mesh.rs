@@ -136,14 +136,9 @@ pub enum MeshError {
 impl fmt::Display for MeshError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            MeshError::InvalidParameter {
-                name,
-                value,
-                allowed,
-            } => write!(
-                f,
-                "invalid mesh parameter `{name}` = {value}: allowed range {allowed}"
-            ),
+            MeshError::InvalidParameter { name, value, allowed } => {
+                write!(f, "invalid mesh parameter `{name}` = {value}: allowed range {allowed}")
+            }
             MeshError::TooManyElements { elements, limit } => write!(
                 f,
                 "mesh would have {elements} elements or more, more than the limit of {limit}"
@@ -184,10 +179,7 @@ fn check_positive(name: &'static str, v: f64) -> Result<(), MeshError> {
 /// Number of uniform elements on a segment of length `len`: `len/le`
 /// rounded, but at least 1 and enough that no element exceeds `max`.
 fn uniform_count(len: f64, le: f64, max: f64) -> Result<usize, MeshError> {
-    let n = (len / le)
-        .round()
-        .max((len / max * (1.0 - 1e-12)).ceil())
-        .max(1.0);
+    let n = (len / le).round().max((len / max * (1.0 - 1e-12)).ceil()).max(1.0);
     if n > MAX_ELEMENTS as f64 {
         // Saturating conversion (n may be +inf for absurdly small le).
         return Err(too_many(n.min(usize::MAX as f64) as usize));
@@ -211,12 +203,7 @@ fn push_uniform(out: &mut Vec<f64>, a: f64, b: f64, n: usize) {
 /// no such ratio exists (segments shorter than about two elements, or
 /// `growth` = 1); the caller then merges the segment into the adjacent
 /// uniform zone.
-fn graded_sizes(
-    len: f64,
-    start: f64,
-    growth: f64,
-    max: f64,
-) -> Result<Option<Vec<f64>>, MeshError> {
+fn graded_sizes(len: f64, start: f64, growth: f64, max: f64) -> Result<Option<Vec<f64>>, MeshError> {
     let sum_for = |r: f64, n: usize| -> f64 {
         let mut s = start;
         let mut t = 0.0;
@@ -298,20 +285,13 @@ fn validate_dnt(p: &DntMeshParams) -> Result<f64, MeshError> {
     let half_w = 0.5 * p.width;
     let half_l = 0.5 * p.length;
     if !(p.notch_angle_deg.is_finite() && p.notch_angle_deg > 0.0 && p.notch_angle_deg < 180.0) {
-        return Err(invalid(
-            "notch_angle_deg",
-            p.notch_angle_deg,
-            "(0, 180) degrees",
-        ));
+        return Err(invalid("notch_angle_deg", p.notch_angle_deg, "(0, 180) degrees"));
     }
     if p.notch_depth >= half_w {
         return Err(invalid(
             "notch_depth",
             p.notch_depth,
-            format!(
-                "(0, {half_w}) mm, i.e. less than width/2 (width = {})",
-                p.width
-            ),
+            format!("(0, {half_w}) mm, i.e. less than width/2 (width = {})", p.width),
         ));
     }
     if !(p.growth.is_finite() && p.growth >= 1.0) {
@@ -455,11 +435,7 @@ fn dnt_grid(p: &DntMeshParams) -> Result<DntGrid, MeshError> {
 
 /// Builds nodes and quads of a tensor-product grid, node (i, j) placed at
 /// `map(i, j)`.
-fn grid_mesh(
-    nx: usize,
-    ny: usize,
-    map: impl Fn(usize, usize) -> [f64; 2],
-) -> (Vec<[f64; 2]>, Vec<[usize; 4]>) {
+fn grid_mesh(nx: usize, ny: usize, map: impl Fn(usize, usize) -> [f64; 2]) -> (Vec<[f64; 2]>, Vec<[usize; 4]>) {
     let mut nodes = Vec::with_capacity((nx + 1) * (ny + 1));
     for j in 0..=ny {
         for i in 0..=nx {
@@ -584,12 +560,7 @@ pub fn dnt_quarter(p: &DntMeshParams) -> Result<Mesh, MeshError> {
 impl Mesh {
     fn corners(&self, e: usize) -> [[f64; 2]; 4] {
         let q = self.quads[e];
-        [
-            self.nodes[q[0]],
-            self.nodes[q[1]],
-            self.nodes[q[2]],
-            self.nodes[q[3]],
-        ]
+        [self.nodes[q[0]], self.nodes[q[1]], self.nodes[q[2]], self.nodes[q[3]]]
     }
 
     /// Signed area of element `e` (shoelace formula; positive for
@@ -642,10 +613,7 @@ impl Mesh {
     /// # Panics
     /// If the mesh has no nodes.
     pub fn nearest_node(&self, p: [f64; 2]) -> usize {
-        assert!(
-            !self.nodes.is_empty(),
-            "nearest_node on a mesh without nodes"
-        );
+        assert!(!self.nodes.is_empty(), "nearest_node on a mesh without nodes");
         let mut best = 0;
         let mut best_d = f64::INFINITY;
         for (k, q) in self.nodes.iter().enumerate() {
@@ -686,12 +654,7 @@ impl Mesh {
             .map(|(e, q)| {
                 let mut v = Vec::with_capacity(8);
                 for &n in q {
-                    v.extend(
-                        elems[start[n]..start[n + 1]]
-                            .iter()
-                            .copied()
-                            .filter(|&f| f != e),
-                    );
+                    v.extend(elems[start[n]..start[n + 1]].iter().copied().filter(|&f| f != e));
                 }
                 v.sort_unstable();
                 v.dedup();
@@ -704,8 +667,7 @@ impl Mesh {
     /// k+1), the element on the other side, if any.
     pub fn edge_neighbours(&self) -> Vec<[Option<usize>; 4]> {
         let mut out = vec![[None; 4]; self.quads.len()];
-        let mut open: HashMap<(usize, usize), (usize, usize)> =
-            HashMap::with_capacity(2 * self.quads.len() + 8);
+        let mut open: HashMap<(usize, usize), (usize, usize)> = HashMap::with_capacity(2 * self.quads.len() + 8);
         for (e, q) in self.quads.iter().enumerate() {
             for k in 0..4 {
                 let (a, b) = (q[k], q[(k + 1) % 4]);
@@ -908,11 +870,7 @@ mod tests {
         for p in variants() {
             let m = dnt_quarter(&p).unwrap();
             let a = analytic_area(&p);
-            assert!(
-                rel(m.total_area(), a) < 1e-9,
-                "{p:?}: {} vs {a}",
-                m.total_area()
-            );
+            assert!(rel(m.total_area(), a) < 1e-9, "{p:?}: {} vs {a}", m.total_area());
             assert_eq!(m.nodes.len(), (m.nx + 1) * (m.ny + 1));
             assert_eq!(m.quads.len(), m.nx * m.ny);
         }

@@ -74,21 +74,12 @@ pub fn build_mesh(case: &CaseConfig) -> Result<Mesh, ConfigError> {
             blend_length: None,
         }),
         GeometryConfig::Strip { length, width } => {
-            let nx =
-                m.nx.unwrap_or(((length / m.element_size).round() as usize).max(1));
-            let ny =
-                m.ny.unwrap_or(((width / m.element_size).round() as usize).max(1));
+            let nx = m.nx.unwrap_or(((length / m.element_size).round() as usize).max(1));
+            let ny = m.ny.unwrap_or(((width / m.element_size).round() as usize).max(1));
             mesh::strip(*length, *width, nx, ny)
         }
     };
-    res.map_err(|e| {
-        invalid(
-            case,
-            "mesh",
-            e.to_string(),
-            "a valid mesh (see message)".into(),
-        )
-    })
+    res.map_err(|e| invalid(case, "mesh", e.to_string(), "a valid mesh (see message)".into()))
 }
 
 /// The Yang & Cox law from cohesive parameters and the sliding stiffnesses.
@@ -148,11 +139,7 @@ pub fn ply_law(case: &CaseConfig, i: usize) -> PlyLaw {
 
 /// Builds the world: resources, schedules and every entity. `out_dir` (if any) opens the CSV sink.
 pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelReport), ConfigError> {
-    bevy_tasks::ComputeTaskPool::get_or_init(|| {
-        bevy_tasks::TaskPoolBuilder::new()
-            .num_threads(threads.max(1))
-            .build()
-    });
+    bevy_tasks::ComputeTaskPool::get_or_init(|| bevy_tasks::TaskPoolBuilder::new().num_threads(threads.max(1)).build());
     let mesh = build_mesh(case)?;
     let n_nodes = mesh.nodes.len();
     let n_plies = case.plies.len();
@@ -304,7 +291,9 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
                     for &n in side {
                         pres.push((dof(p, n, b), 0.0));
                     }
-                } else {
+                } else if p == 0 {
+                    // Rigid-body fix of the transverse translation: one node of the top ply only
+                    // (the interfaces carry it to the other plies without constraining their sliding).
                     pres.push((dof(p, mesh.nearest_node([0.0, 0.0]), b), 0.0));
                 }
             }
@@ -329,12 +318,36 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
         map,
         load_dofs,
         topology: 0,
+        base_prescribed: pres.clone(),
+        ghost_parent: Default::default(),
     });
     world.insert_resource(GlobalSystem {
         built_for: u64::MAX,
         ..Default::default()
     });
     world.insert_resource(InterfaceModels(models));
+    let crack_laws: Vec<Option<YangCoxLaw>> = (0..n_plies)
+        .map(|i| {
+            let m = case.ply_material(i);
+            let k = case.cracking.stiffness;
+            m.cohesive
+                .filter(|_| case.mechanisms.intra_ply_cracking && case.plies[i].cracking)
+                .map(|c| cohesive_law(&c, k, k))
+        })
+        .collect();
+    for (i, l) in crack_laws.iter().enumerate() {
+        if let Some(l) = l {
+            l.check().map_err(|e| {
+                invalid(
+                    case,
+                    "cracking.stiffness",
+                    format!("{e} (ply {i})"),
+                    "K > σ̂²/(2Γ) in modes I and II".into(),
+                )
+            })?;
+        }
+    }
+    world.insert_resource(CrackLaws(crack_laws));
     world.insert_resource(LoadState::default());
     world.insert_resource(Equilibrium::default());
     world.insert_resource(StageTimers::default());
@@ -350,6 +363,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
 
     // Entities: plies, ply elements, interface elements.
     let mut ply_entities = Vec::new();
+    let mut topo = Topology::default();
     for (i, p) in case.plies.iter().enumerate() {
         let m = case.ply_material(i);
         let e = world
@@ -375,10 +389,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
             .iter()
             .enumerate()
             .map(|(q, nodes)| {
-                let dofs: Vec<usize> = nodes
-                    .iter()
-                    .flat_map(|&n| [dof(i, n, 0), dof(i, n, 1)])
-                    .collect();
+                let dofs: Vec<usize> = nodes.iter().flat_map(|&n| [dof(i, n, 0), dof(i, n, 1)]).collect();
                 (
                     PlyElement {
                         ply: pe,
@@ -401,11 +412,13 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
                         ElementAverage::default(),
                         InitiationIndex(0.0),
                         EnergyState::default(),
+                        FibreRupture::default(),
                     ),
                 )
             })
             .collect();
-        world.spawn_batch(batch);
+        let ids: Vec<Entity> = world.spawn_batch(batch).collect();
+        topo.ply_elements.push(ids);
     }
     for i in 0..n_plies.saturating_sub(1) {
         let batch: Vec<_> = mesh
@@ -413,9 +426,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
             .iter()
             .enumerate()
             .map(|(q, nodes)| {
-                let lower = nodes
-                    .iter()
-                    .flat_map(|&n| [dof(i + 1, n, 0), dof(i + 1, n, 1)]);
+                let lower = nodes.iter().flat_map(|&n| [dof(i + 1, n, 0), dof(i + 1, n, 1)]);
                 let upper = nodes.iter().flat_map(|&n| [dof(i, n, 0), dof(i, n, 1)]);
                 (
                     InterfaceElement {
@@ -431,13 +442,18 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
                         k: vec![0.0; 256],
                         f: vec![0.0; 16],
                     },
-                    InterfacePoints::default(),
+                    InterfacePoints::gauss(),
                     EnergyState::default(),
                 )
             })
             .collect();
-        world.spawn_batch(batch);
+        let ids: Vec<Entity> = world.spawn_batch(batch).collect();
+        topo.interfaces.push(ids);
     }
+    topo.plies = ply_entities.clone();
+    topo.node_neighbours = mesh.node_neighbours();
+    topo.edge_neighbours = mesh.edge_neighbours();
+    world.insert_resource(topo);
     world.insert_resource(MeshGeometry {
         mesh,
         n_plies,

@@ -84,10 +84,7 @@ impl CsvSink {
         let mut file = std::fs::File::create(&path)?;
         writeln!(file, "{}", HISTORY_COLUMNS.join(","))?;
         file.flush()?;
-        Ok(Self {
-            file: Some(file),
-            path,
-        })
+        Ok(Self { file: Some(file), path })
     }
 
     /// Appends one row and flushes it to the OS.

@@ -4,7 +4,7 @@
 //! ```text
 //! Increment schedule (one per load level)          NewtonIteration schedule (one per iterate)
 //!   Stage::ApplyLoad     apply_load                  NewtonStage::Prepare   rebuild_pattern
-//!   Stage::Equilibrium   solve_equilibrium ──runs──▶ NewtonStage::Evaluate  assemble_plies, assemble_interfaces
+//!   Stage::Equilibrium   solve_equilibrium ──runs──▶ NewtonStage::Evaluate  assemble_plies, assemble_segments, assemble_interfaces
 //!   Stage::Measure       measure_response            NewtonStage::Scatter   scatter_global
 //!   Stage::Commit        commit_state    (if converged)
 //!   Stage::Log           log_history, log_rerun (if converged)
@@ -12,7 +12,7 @@
 //!                                                    DamageStage::EvaluateStress  evaluate_stress
 //!                                                    DamageStage::FibreRupture    check_fibre_rupture
 //!                                                    DamageStage::Initiation      check_initiation
-//!                                                    DamageStage::Augment         (augmentation systems)
+//!                                                    DamageStage::Augment         augment_elements
 //! ```
 //!
 //! Every schedule uses the single-threaded executor, so the order is fixed and the results are
@@ -99,7 +99,9 @@ pub fn add_schedules(world: &mut World) {
     inc.add_systems((
         systems::load::apply_load.in_set(Stage::ApplyLoad),
         systems::solve::solve_equilibrium.in_set(Stage::Equilibrium),
-        systems::measure::measure_response.in_set(Stage::Measure),
+        (systems::measure::measure_response, systems::measure::measure_cracks)
+            .chain()
+            .in_set(Stage::Measure),
         systems::commit::commit_state.in_set(Stage::Commit),
         (systems::output::log_history, systems::output::log_rerun)
             .chain()
@@ -109,18 +111,12 @@ pub fn add_schedules(world: &mut World) {
 
     let mut newton = Schedule::new(NewtonIteration);
     newton.set_executor(SingleThreadedExecutor::new());
-    newton.configure_sets(
-        (
-            NewtonStage::Prepare,
-            NewtonStage::Evaluate,
-            NewtonStage::Scatter,
-        )
-            .chain(),
-    );
+    newton.configure_sets((NewtonStage::Prepare, NewtonStage::Evaluate, NewtonStage::Scatter).chain());
     newton.add_systems((
         systems::assemble::rebuild_pattern.in_set(NewtonStage::Prepare),
         (
             systems::assemble::assemble_plies,
+            systems::assemble::assemble_segments,
             systems::assemble::assemble_interfaces,
         )
             .chain()
@@ -144,6 +140,7 @@ pub fn add_schedules(world: &mut World) {
         systems::stress::evaluate_stress.in_set(DamageStage::EvaluateStress),
         systems::damage::check_fibre_rupture.in_set(DamageStage::FibreRupture),
         systems::damage::check_initiation.in_set(DamageStage::Initiation),
+        systems::crack::augment_elements.in_set(DamageStage::Augment),
     ));
     world.add_schedule(damage);
 }

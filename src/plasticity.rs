@@ -138,11 +138,7 @@ impl RambergOsgood {
     /// All parameters must also be finite.
     pub fn check(&self) -> Result<(), PlasticityError> {
         fn bad(field: &'static str, value: f64, allowed: &'static str) -> PlasticityError {
-            PlasticityError::InvalidParameter {
-                field,
-                value,
-                allowed,
-            }
+            PlasticityError::InvalidParameter { field, value, allowed }
         }
         if !(self.g12.is_finite() && self.g12 > 0.0) {
             return Err(bad("g12", self.g12, "finite and > 0 MPa"));
@@ -261,11 +257,7 @@ pub enum PlasticityError {
 impl fmt::Display for PlasticityError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            PlasticityError::InvalidParameter {
-                field,
-                value,
-                allowed,
-            } => write!(
+            PlasticityError::InvalidParameter { field, value, allowed } => write!(
                 f,
                 "invalid Ramberg-Osgood parameter `{field}` = {value}: must be {allowed}"
             ),
@@ -344,12 +336,7 @@ mod tests {
     #[test]
     fn parameters_valid_and_curve_values() {
         assert!(M.check().is_ok());
-        for (tau, gam) in [
-            (50.0, 0.0138),
-            (60.0, 0.0215),
-            (70.0, 0.0381),
-            (80.0, 0.0729),
-        ] {
+        for (tau, gam) in [(50.0, 0.0138), (60.0, 0.0215), (70.0, 0.0381), (80.0, 0.0729)] {
             let g = M.strain_on_curve(tau);
             assert!((g - gam).abs() < 0.5e-4, "tau {tau}: gamma {g} vs {gam}");
             assert!(rel(M.strain_on_curve(-tau), -g) < 1e-15);
@@ -358,12 +345,7 @@ mod tests {
 
     #[test]
     fn monotonic_loading_follows_curve() {
-        let checks = [
-            (0.0138, 50.0),
-            (0.0215, 60.0),
-            (0.0381, 70.0),
-            (0.0729, 80.0),
-        ];
+        let checks = [(0.0138, 50.0), (0.0215, 60.0), (0.0381, 70.0), (0.0729, 80.0)];
         let mut measured = Vec::new();
         for steps in [10usize, 2000] {
             let hist = drive(&M, ShearState::default(), 0.0, 0.08, steps);
@@ -383,10 +365,7 @@ mod tests {
                 row.push(tau);
             }
             measured.push(row);
-            println!(
-                "steps {steps}: tau at check strains = {:?}",
-                measured.last().unwrap()
-            );
+            println!("steps {steps}: tau at check strains = {:?}", measured.last().unwrap());
         }
         // Step-size independence.
         for (a, b) in measured[0].iter().zip(&measured[1]) {
@@ -435,10 +414,7 @@ mod tests {
             assert!(r.tangent < M.g12);
             assert!((M.strain_on_curve(r.stress) - g).abs() <= 1e-10 * g);
         }
-        let virgin = drive(&M, ShearState::default(), 0.0, 0.08, 7)
-            .last()
-            .unwrap()
-            .1;
+        let virgin = drive(&M, ShearState::default(), 0.0, 0.08, 7).last().unwrap().1;
         assert!(rel(hist2.last().unwrap().1.stress, virgin.stress) < 1e-10);
     }
 
@@ -510,13 +486,8 @@ mod tests {
         for (st, g, plastic) in cases {
             let r = M.return_map(&st, g);
             assert_eq!(r.state != st, plastic, "branch at gamma {g}");
-            let fd =
-                (M.return_map(&st, g + h).stress - M.return_map(&st, g - h).stress) / (2.0 * h);
-            assert!(
-                rel(r.tangent, fd) < 1e-6,
-                "gamma {g}: tangent {} vs fd {fd}",
-                r.tangent
-            );
+            let fd = (M.return_map(&st, g + h).stress - M.return_map(&st, g - h).stress) / (2.0 * h);
+            assert!(rel(r.tangent, fd) < 1e-6, "gamma {g}: tangent {} vs fd {fd}", r.tangent);
         }
     }
 
@@ -554,10 +525,7 @@ mod tests {
             assert!(msg.contains("must be"), "{msg}");
             let _: &dyn std::error::Error = &err;
         }
-        let msg = RambergOsgood { n: 0.5, ..M }
-            .check()
-            .unwrap_err()
-            .to_string();
+        let msg = RambergOsgood { n: 0.5, ..M }.check().unwrap_err().to_string();
         assert!(msg.contains("0.5") && msg.contains(">= 1"), "{msg}");
         assert!(RambergOsgood {
             alpha: 0.0,

@@ -15,9 +15,7 @@
 use bevy_ecs::prelude::*;
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
-use crate::components::{
-    ElementAverage, FibreRupture, InitiationIndex, InterfaceElement, InterfacePoints, PlyElement,
-};
+use crate::components::{ElementAverage, FibreRupture, InitiationIndex, InterfaceElement, InterfacePoints, PlyElement};
 use crate::pipeline::Termination;
 use crate::resources::{Case, Dofs, History, Measures, MeshGeometry};
 
@@ -41,20 +39,10 @@ fn diverging(v: f64) -> [u8; 4] {
     let v = v.clamp(-1.0, 1.0);
     if v >= 0.0 {
         let t = v;
-        [
-            255,
-            (255.0 * (1.0 - t)) as u8,
-            (255.0 * (1.0 - t)) as u8,
-            255,
-        ]
+        [255, (255.0 * (1.0 - t)) as u8, (255.0 * (1.0 - t)) as u8, 255]
     } else {
         let t = -v;
-        [
-            (255.0 * (1.0 - t)) as u8,
-            (255.0 * (1.0 - t)) as u8,
-            255,
-            255,
-        ]
+        [(255.0 * (1.0 - t)) as u8, (255.0 * (1.0 - t)) as u8, 255, 255]
     }
 }
 
@@ -79,10 +67,7 @@ impl RerunSink {
             .save(path)
             .map_err(|e| e.to_string())?;
         rec.set_log_time_enabled(false);
-        let sink = Self {
-            rec,
-            curve: Vec::new(),
-        };
+        let sink = Self { rec, curve: Vec::new() };
         sink.log_static(world).map_err(|e| e.to_string())?;
         Ok(sink)
     }
@@ -118,32 +103,20 @@ pub fn log_increment(world: &mut World) {
     let mut ply_data: Vec<Vec<(usize, f64)>> = vec![Vec::new(); mesh.n_plies];
     // Per ply: (quad, fibre strain ε11, plastic shear, initiation index f, ruptured).
     let mut maps: Vec<Vec<(usize, f64, f64, f64, bool)>> = vec![Vec::new(); mesh.n_plies];
-    let mut q = world.query::<(
-        &PlyElement,
-        &ElementAverage,
-        &InitiationIndex,
-        &FibreRupture,
-    )>();
+    let mut q = world.query::<(&PlyElement, &ElementAverage, &InitiationIndex, &FibreRupture)>();
     for (el, avg, f, fr) in q.iter(world) {
         ply_data[el.ply_index].push((el.quad, avg.stress_global[0]));
-        maps[el.ply_index].push((
-            el.quad,
-            avg.strain_local[0],
-            avg.plastic_shear,
-            f.0,
-            fr.ruptured,
-        ));
+        maps[el.ply_index].push((el.quad, avg.strain_local[0], avg.plastic_shear, f.0, fr.ruptured));
     }
     let rupture_strain = case
         .materials
         .values()
         .filter_map(|m| m.fibre_rupture.map(|f| f.strain))
         .fold(0.035, f64::min);
-    let mut if_data: Vec<Vec<(usize, f64, bool)>> =
-        vec![Vec::new(); mesh.n_plies.saturating_sub(1)];
+    let mut if_data: Vec<Vec<(usize, f64, bool)>> = vec![Vec::new(); mesh.n_plies.saturating_sub(1)];
     let mut qi = world.query::<(&InterfaceElement, &InterfacePoints)>();
     for (ie, ip) in qi.iter(world) {
-        let d = ip.out.iter().map(|o| o.damage).sum::<f64>() / 4.0;
+        let d = ip.out.iter().map(|o| o.damage).sum::<f64>() / ip.out.len().max(1) as f64;
         let failed = ip.trial.iter().all(|p| p.failed);
         if_data[ie.index].push((ie.quad, d, failed));
     }
@@ -152,10 +125,7 @@ pub fn log_increment(world: &mut World) {
     let sink = &mut *sink;
     let rec = &sink.rec;
     rec.set_time_sequence("increment", m.increment as i64);
-    rec.set_time_sequence(
-        "displacement_nm",
-        (m.applied_displacement_mm * 1e6).round() as i64,
-    );
+    rec.set_time_sequence("displacement_nm", (m.applied_displacement_mm * 1e6).round() as i64);
 
     for (k, data) in ply_data.iter_mut().enumerate() {
         data.sort_by_key(|d| d.0);
@@ -183,10 +153,7 @@ pub fn log_increment(world: &mut World) {
                 .with_triangle_indices(tri)
                 .with_vertex_colors(col),
         );
-        let _ = rec.log(
-            format!("plies/{k}/max_abs_sigma_x_mpa"),
-            &rerun::Scalars::single(smax),
-        );
+        let _ = rec.log(format!("plies/{k}/max_abs_sigma_x_mpa"), &rerun::Scalars::single(smax));
     }
     // Colour maps on the undeformed mesh, laid out to the right of the deformed mesh:
     // column 1 fibre strain ε11 / εf (black = ruptured), column 2 plastic shear strain (scaled to
@@ -195,10 +162,7 @@ pub fn log_increment(world: &mut World) {
     for (k, data) in maps.iter_mut().enumerate() {
         data.sort_by_key(|d| d.0);
         let off = -(k as f64) * 1.2 * width;
-        for (j, name) in ["fibre_strain", "plastic_shear", "initiation_index"]
-            .iter()
-            .enumerate()
-        {
+        for (j, name) in ["fibre_strain", "plastic_shear", "initiation_index"].iter().enumerate() {
             let dx = (j + 1) as f64 * shift;
             let mut pos = Vec::with_capacity(4 * data.len());
             let mut col = Vec::with_capacity(4 * data.len());
@@ -283,11 +247,7 @@ pub fn finish(world: &mut World, termination: &Termination) {
     if let Some(sink) = world.get_resource::<RerunSink>() {
         let _ = sink.rec.log(
             "log",
-            &rerun::TextLog::new(format!(
-                "end: {} (peak {:.2} MPa)",
-                termination.describe(&case),
-                peak
-            )),
+            &rerun::TextLog::new(format!("end: {} (peak {:.2} MPa)", termination.describe(&case), peak)),
         );
         let _ = sink.rec.flush_blocking();
     }

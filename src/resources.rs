@@ -53,6 +53,10 @@ pub enum InterfaceModel {
     Cohesive(YangCoxLaw),
 }
 
+/// Cohesive laws of the intra-ply cracks, one per ply (None: the ply cannot crack).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct CrackLaws(pub Vec<Option<YangCoxLaw>>);
+
 /// Interface models, one per interface (between plies i and i + 1).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct InterfaceModels(pub Vec<InterfaceModel>);
@@ -72,6 +76,25 @@ pub struct Dofs {
     pub load_dofs: Vec<usize>,
     /// Topology version: bumped whenever the dof set changes (augmentation).
     pub topology: u64,
+    /// Prescribed physical dofs (ghost dofs inherit their node's condition).
+    pub base_prescribed: Vec<(usize, f64)>,
+    /// Ghost dof → the physical dof it copies.
+    pub ghost_parent: std::collections::BTreeMap<usize, usize>,
+}
+
+/// Mesh adjacency and entity lookup tables, built once.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Topology {
+    /// Elements sharing at least one node with each element.
+    pub node_neighbours: Vec<Vec<usize>>,
+    /// Element across each edge.
+    pub edge_neighbours: Vec<[Option<usize>; 4]>,
+    /// Ply-element entity per (ply, quad).
+    pub ply_elements: Vec<Vec<Entity>>,
+    /// Interface-element entity per (interface, quad).
+    pub interfaces: Vec<Vec<Entity>>,
+    /// Ply entities.
+    pub plies: Vec<Entity>,
 }
 
 /// The global system: fixed pattern, values, internal forces and the cached factorization.
@@ -121,6 +144,9 @@ pub struct Equilibrium {
     pub failure: Option<String>,
     /// Last relative residual.
     pub residual: f64,
+    /// Forces on the prescribed dofs at the first equilibrium of the increment (before any damage
+    /// round), sorted by dof: the work integral uses these.
+    pub first_forces: Vec<(usize, f64)>,
 }
 
 /// Per-stage wall-clock totals (seconds), Rapier-style.
@@ -189,15 +215,22 @@ pub struct Measures {
     pub rupture_energy_mj: f64,
     /// |W − U − D| / W (-).
     pub energy_balance_error: f64,
-    /// Interface process-zone area 0 < D < 1 (mm²).
+    /// Interface process-zone area (mm²): points past the peak traction (softening) but not failed.
     pub process_zone_area_mm2: f64,
     /// Average strain εx over the model (-).
     pub nominal_strain_x: f64,
     /// Average strain εy over the model (-).
     pub nominal_strain_y: f64,
-    /// Internal forces on the prescribed dofs at the last converged state (for the work integral).
+    /// Internal forces on the prescribed dofs (dof, force), sorted by dof, at this state (for the
+    /// work integral).
     #[serde(skip)]
-    pub prescribed_forces: Vec<f64>,
+    pub prescribed_forces: Vec<(usize, f64)>,
+    /// Intra-ply crack instances.
+    pub cracks: usize,
+    /// Cut ply elements.
+    pub cut_elements: usize,
+    /// Split length past peak traction (mm).
+    pub split_open_length_mm: f64,
 }
 
 /// The run's accumulated results.

@@ -94,11 +94,7 @@ fn out_err(path: &Path, e: impl std::fmt::Display) -> RunError {
 }
 
 /// Builds the summary of a world's history.
-pub fn summarize(
-    world: &bevy_ecs::world::World,
-    report: &ModelReport,
-    termination: &Termination,
-) -> Summary {
+pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, termination: &Termination) -> Summary {
     let case = &world.resource::<Case>().0;
     let h = world.resource::<History>();
     let mesh = world.resource::<MeshGeometry>();
@@ -120,11 +116,7 @@ pub fn summarize(
         completed: termination.is_success(),
         wall_time_s: info.start.elapsed().as_secs_f64(),
         threads: info.threads,
-        max_energy_balance_error: h
-            .rows
-            .iter()
-            .map(|r| r.energy_balance_error)
-            .fold(0.0, f64::max),
+        max_energy_balance_error: h.rows.iter().map(|r| r.energy_balance_error).fold(0.0, f64::max),
         newton_iterations: h.rows.iter().map(|r| r.newton_iterations).sum(),
         symbolic_analyses: sys.counters.symbolic_analyses,
         numeric_factorizations: sys.counters.numeric_factorizations,
@@ -149,8 +141,7 @@ pub fn run_case(
         #[cfg(feature = "rerun")]
         if opts.rerun && case.output.rerun {
             let path = dir.join(format!("{}.rrd", case.name));
-            let sink = crate::rerun_log::RerunSink::create(&path, &world)
-                .map_err(|e| out_err(&path, e))?;
+            let sink = crate::rerun_log::RerunSink::create(&path, &world).map_err(|e| out_err(&path, e))?;
             world.insert_resource(sink);
         }
     }

@@ -12,8 +12,7 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, SymbolicCholesky,
-    SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
@@ -79,8 +78,7 @@ impl LinearSolver {
     /// Symbolic analysis of a pattern.
     pub fn new(p: &SparsePattern, mut counters: SolverCounters) -> Result<Self, SolveError> {
         let t0 = std::time::Instant::now();
-        let pattern =
-            SymbolicSparseColMat::new_checked(p.n, p.n, p.col_ptr.clone(), None, p.row_idx.clone());
+        let pattern = SymbolicSparseColMat::new_checked(p.n, p.n, p.col_ptr.clone(), None, p.row_idx.clone());
         let symbolic = factorize_symbolic_cholesky(
             pattern.as_ref(),
             Side::Lower,
@@ -90,10 +88,9 @@ impl LinearSolver {
         .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         counters.symbolic_analyses += 1;
         let l_values = vec![0.0; symbolic.len_val()];
-        let factor_mem = MemBuffer::try_new(
-            symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
-        )
-        .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
+        let factor_mem =
+            MemBuffer::try_new(symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()))
+                .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
             .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         Ok(Self {
@@ -143,10 +140,8 @@ impl LinearSolver {
     fn factorize_lu(&mut self, values: &[f64]) -> Result<(), SolveError> {
         let a = SparseColMatRef::new(self.pattern.as_ref(), values);
         if self.lu_symbolic.is_none() {
-            self.lu_symbolic = Some(
-                SymbolicLu::try_new(self.pattern.as_ref())
-                    .map_err(|e| SolveError::Backend(format!("{e:?}")))?,
-            );
+            self.lu_symbolic =
+                Some(SymbolicLu::try_new(self.pattern.as_ref()).map_err(|e| SolveError::Backend(format!("{e:?}")))?);
             self.counters.lu_symbolic_analyses += 1;
         }
         self.counters.lu_fallbacks += 1;
@@ -168,9 +163,7 @@ impl LinearSolver {
             self.solve_raw(x);
         }
         if !self.acceptable(values, &b, x) {
-            return Err(SolveError::Singular(
-                "solution not finite or residual too large".into(),
-            ));
+            return Err(SolveError::Singular("solution not finite or residual too large".into()));
         }
         self.times.solve = t0.elapsed().as_secs_f64();
         Ok(())

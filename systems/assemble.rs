@@ -6,10 +6,8 @@ use bevy_ecs::prelude::*;
 
 use crate::assembly::SparsePattern;
 use crate::components::*;
-use crate::element::{quad4_interface, quad4_ply, InterfaceLaw};
-use crate::resources::{
-    Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, StageTimers,
-};
+use crate::element::{crack_segment, interface_kernel, quad4_ply, InterfaceLaw};
+use crate::resources::{CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, StageTimers};
 use crate::solver::LinearSolver;
 
 /// Rebuilds the pattern, the scatter slots and the symbolic factorization when the dof topology
@@ -35,11 +33,7 @@ pub fn rebuild_pattern(
     sys.pattern = pattern;
     sys.pattern_builds += 1;
     timers.pattern += t0.elapsed().as_secs_f64();
-    let counters = sys
-        .solver
-        .as_ref()
-        .map(|s| s.counters)
-        .unwrap_or(sys.counters);
+    let counters = sys.solver.as_ref().map(|s| s.counters).unwrap_or(sys.counters);
     match LinearSolver::new(&sys.pattern, counters) {
         Ok(s) => {
             timers.symbolic += s.times.symbolic;
@@ -50,15 +44,12 @@ pub fn rebuild_pattern(
     sys.built_for = dofs.topology;
 }
 
-fn gather<const N: usize>(u: &[f64], dofs: &[usize]) -> [f64; N] {
-    let mut out = [0.0; N];
-    for (o, &d) in out.iter_mut().zip(dofs) {
-        *o = u[d];
-    }
-    out
-}
-
 /// Evaluates every ply element at the current trial displacements (parallel over elements).
+///
+/// An uncut element is one quadrilateral (8 dofs). A cut element (A-FEM) is two mathematical
+/// elements over the same nodes: ME1 integrated over Ω1 with the dofs d1, ME2 over Ω2 with d2;
+/// its local system is the 16×16 block diagonal `[K11 0; 0 K22]` (the coupling through the crack
+/// is the cohesive segment's, assembled by [`assemble_segments`]).
 pub fn assemble_plies(
     mesh: Res<MeshGeometry>,
     dofs: Res<Dofs>,
@@ -69,36 +60,97 @@ pub fn assemble_plies(
         &mut PlyIntegration,
         &mut LocalSystem,
         &mut EnergyState,
+        Option<&CutElement>,
     )>,
     mut timers: ResMut<StageTimers>,
 ) {
     let t0 = std::time::Instant::now();
     let nodes = &mesh.mesh.nodes;
-    q.par_iter_mut()
-        .for_each(|(el, ed, mut ip, mut ls, mut en)| {
-            let Ok((ply, params)) = plies.get(el.ply) else {
-                return;
-            };
-            let xy = el.nodes.map(|n| nodes[n]);
-            let u: [f64; 8] = gather(&dofs.u, &ed.0);
-            let ip = &mut *ip;
-            let ls = &mut *ls;
-            let k: &mut [f64; 64] = (&mut ls.k[..64]).try_into().expect("8x8 local tangent");
-            let f: &mut [f64; 8] = (&mut ls.f[..8]).try_into().expect("8 local forces");
+    q.par_iter_mut().for_each(|(el, ed, mut ip, mut ls, mut en, cut)| {
+        let Ok((ply, params)) = plies.get(el.ply) else {
+            return;
+        };
+        let xy = el.nodes.map(|n| nodes[n]);
+        let ip = &mut *ip;
+        let ls = &mut *ls;
+        let mut k = [0.0; 64];
+        let mut f = [0.0; 8];
+        let split = cut.map(|c| c.split).unwrap_or(ip.points.len());
+        let ranges = [(0, split), (split, ip.points.len())];
+        let n_me = if cut.is_some() { 2 } else { 1 };
+        let n = 8 * n_me;
+        ls.k[..n * n].fill(0.0);
+        en.stored = 0.0;
+        en.dissipated = 0.0;
+        for (m, &(lo, hi)) in ranges.iter().take(n_me).enumerate() {
+            let mut u = [0.0; 8];
+            for (o, &d) in u.iter_mut().zip(&ed.0[8 * m..8 * m + 8]) {
+                *o = dofs.u[d];
+            }
             let e = quad4_ply(
                 &xy,
                 &u,
                 ply.thickness_mm,
                 &params.law,
-                &ip.points,
-                &ip.committed,
-                &mut ip.trial,
-                k,
-                f,
+                &ip.points[lo..hi],
+                &ip.committed[lo..hi],
+                &mut ip.trial[lo..hi],
+                &mut k,
+                &mut f,
             );
-            en.stored = e.stored;
-            en.dissipated = e.dissipated;
-        });
+            for a in 0..8 {
+                ls.f[8 * m + a] = f[a];
+                for b in 0..8 {
+                    ls.k[(8 * m + a) * n + 8 * m + b] = k[a * 8 + b];
+                }
+            }
+            en.stored += e.stored;
+            en.dissipated += e.dissipated;
+        }
+    });
+    timers.elements += t0.elapsed().as_secs_f64();
+}
+
+/// Evaluates every cohesive segment of the intra-ply cracks (parallel over segments).
+pub fn assemble_segments(
+    dofs: Res<Dofs>,
+    laws: Res<CrackLaws>,
+    mut q: Query<(
+        &CohesiveSegment,
+        &ElementDofs,
+        &mut SegmentPoints,
+        &mut LocalSystem,
+        &mut EnergyState,
+    )>,
+    mut timers: ResMut<StageTimers>,
+) {
+    let t0 = std::time::Instant::now();
+    q.par_iter_mut().for_each(|(seg, ed, mut sp, mut ls, mut en)| {
+        let Some(law) = laws.0.get(seg.ply_index).and_then(|l| l.as_ref()) else {
+            return;
+        };
+        let mut u = [0.0; 16];
+        for (o, &d) in u.iter_mut().zip(&ed.0) {
+            *o = dofs.u[d];
+        }
+        let sp = &mut *sp;
+        let ls = &mut *ls;
+        let e = crack_segment(
+            &u,
+            seg.normal,
+            seg.tangent,
+            seg.thickness,
+            &sp.points,
+            law,
+            &sp.committed,
+            &mut sp.trial,
+            &mut sp.out,
+            &mut ls.k,
+            &mut ls.f,
+        );
+        en.stored = e.stored;
+        en.dissipated = e.dissipated;
+    });
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
@@ -118,31 +170,34 @@ pub fn assemble_interfaces(
 ) {
     let t0 = std::time::Instant::now();
     let nodes = &mesh.mesh.nodes;
-    q.par_iter_mut()
-        .for_each(|(ie, ed, mut ip, mut ls, mut en)| {
-            let xy = ie.nodes.map(|n| nodes[n]);
-            let u: [f64; 16] = gather(&dofs.u, &ed.0);
-            let law = match &models.0[ie.index] {
-                InterfaceModel::Elastic { kx, ky } => InterfaceLaw::Elastic { kx: *kx, ky: *ky },
-                InterfaceModel::Cohesive(l) => InterfaceLaw::Cohesive(l),
-            };
-            let ip = &mut *ip;
-            let ls = &mut *ls;
-            let k: &mut [f64; 256] = (&mut ls.k[..256]).try_into().expect("16x16 local tangent");
-            let f: &mut [f64; 16] = (&mut ls.f[..16]).try_into().expect("16 local forces");
-            let e = quad4_interface(
-                &xy,
-                &u,
-                law,
-                &ip.committed,
-                &mut ip.trial,
-                &mut ip.out,
-                k,
-                f,
-            );
-            en.stored = e.stored;
-            en.dissipated = e.dissipated;
-        });
+    q.par_iter_mut().for_each(|(ie, ed, mut ip, mut ls, mut en)| {
+        let xy = ie.nodes.map(|n| nodes[n]);
+        let law = match &models.0[ie.index] {
+            InterfaceModel::Elastic { kx, ky } => InterfaceLaw::Elastic { kx: *kx, ky: *ky },
+            InterfaceModel::Cohesive(l) => InterfaceLaw::Cohesive(l),
+        };
+        let ip = &mut *ip;
+        let ls = &mut *ls;
+        let n = ed.0.len();
+        let mut u = [0.0; 32];
+        for (o, &d) in u.iter_mut().zip(&ed.0) {
+            *o = dofs.u[d];
+        }
+        let e = interface_kernel(
+            &xy,
+            &u[..n],
+            ip.lower_len,
+            &ip.points,
+            law,
+            &ip.committed,
+            &mut ip.trial,
+            &mut ip.out,
+            &mut ls.k,
+            &mut ls.f,
+        );
+        en.stored = e.stored;
+        en.dissipated = e.dissipated;
+    });
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
@@ -165,16 +220,7 @@ pub fn scatter_global(
         } else {
             None
         };
-        crate::assembly::scatter_element(
-            &dofs.map,
-            &d.0,
-            &s.0,
-            &l.k,
-            &l.f,
-            &mut sys.values,
-            &mut sys.force,
-            pred,
-        );
+        crate::assembly::scatter_element(&dofs.map, &d.0, &s.0, &l.k, &l.f, &mut sys.values, &mut sys.force, pred);
     }
     timers.scatter += t0.elapsed().as_secs_f64();
 }

@@ -15,13 +15,19 @@ pub fn commit_state(
     mut pending: ResMut<crate::systems::damage::PendingDamage>,
     mut plies: Query<&mut PlyIntegration>,
     mut interfaces: Query<&mut InterfacePoints>,
+    mut segments: Query<&mut crate::components::SegmentPoints>,
 ) {
+    for mut sp in segments.iter_mut() {
+        let sp = &mut *sp;
+        sp.committed.copy_from_slice(&sp.trial);
+    }
     for mut ip in plies.iter_mut() {
         let ip = &mut *ip;
         ip.committed.copy_from_slice(&ip.trial);
     }
     for mut ip in interfaces.iter_mut() {
-        ip.committed = ip.trial;
+        let ip = &mut *ip;
+        ip.committed.copy_from_slice(&ip.trial);
     }
     let dofs = &mut *dofs;
     dofs.u_committed.copy_from_slice(&dofs.u);

@@ -13,12 +13,21 @@ use crate::systems::solve::DamageChanged;
 /// (σn ⟂ fibres, τs ∥ fibres, compression cannot initiate).
 pub fn check_initiation(
     plies: Query<&PlyParams>,
-    mut q: Query<(&PlyElement, &ElementAverage, &mut InitiationIndex)>,
+    mut q: Query<(
+        &PlyElement,
+        &ElementAverage,
+        &mut InitiationIndex,
+        Option<&crate::components::CutElement>,
+    )>,
 ) {
-    q.par_iter_mut().for_each(|(el, avg, mut f)| {
+    q.par_iter_mut().for_each(|(el, avg, mut f, cut)| {
         let Ok(p) = plies.get(el.ply) else {
             return;
         };
+        if cut.is_some() || !p.cracking {
+            f.0 = 0.0;
+            return;
+        }
         f.0 = match p.strengths {
             Some((sn, ts)) => {
                 let n = avg.stress_local[1].max(0.0) / sn;

@@ -2,13 +2,14 @@
 
 use bevy_ecs::prelude::*;
 
+use std::collections::BTreeMap;
+
 use crate::components::{
-    EnergyState, InterfaceElement, InterfacePoints, PlyElement, PlyIntegration,
+    CohesiveSegment, CrackInstance, CrackKind, EnergyState, InterfaceElement, InterfacePoints, PlyElement,
+    PlyIntegration, SegmentPoints,
 };
 use crate::element::physical_derivatives;
-use crate::resources::{
-    Dofs, Equilibrium, GlobalSystem, History, LoadState, Measures, MeshGeometry, RunInfo,
-};
+use crate::resources::{Dofs, Equilibrium, GlobalSystem, History, LoadState, Measures, MeshGeometry, RunInfo};
 
 /// Computes the response of the equilibrated state: reaction F, nominal stress
 /// σ = F / (modelled width · Σt), gauge displacement, energy ledger
@@ -22,6 +23,7 @@ pub fn measure_response(
     eq: Res<Equilibrium>,
     history: Res<History>,
     info: Res<RunInfo>,
+    models: Res<crate::resources::InterfaceModels>,
     mut m: ResMut<Measures>,
     plies: Query<(
         &PlyElement,
@@ -34,25 +36,25 @@ pub fn measure_response(
     let f: f64 = dofs.load_dofs.iter().map(|&d| sys.force[d]).sum();
     let (gn, gfac, axis) = mesh.gauge;
     let nplies = mesh.n_plies;
-    let gauge = gfac
-        * (0..nplies)
-            .map(|p| dofs.u[mesh.dof(p, gn, axis)])
-            .sum::<f64>()
-        / nplies as f64;
+    let gauge = gfac * (0..nplies).map(|p| dofs.u[mesh.dof(p, gn, axis)]).sum::<f64>() / nplies as f64;
     // External work: trapezoid over the prescribed dofs.
     let prev = history.rows.last();
-    let forces: Vec<f64> = dofs
-        .map
-        .prescribed
-        .iter()
-        .map(|&(d, _)| sys.force[d])
-        .collect();
+    let forces: Vec<(usize, f64)> = dofs.map.prescribed.iter().map(|&(d, _)| (d, sys.force[d])).collect();
     let mut work = prev.map(|r| r.external_work_mj).unwrap_or(0.0);
-    for (k, &(d, _)) in dofs.map.prescribed.iter().enumerate() {
+    for &(d, f_new) in if eq.first_forces.is_empty() {
+        &forces
+    } else {
+        &eq.first_forces
+    } {
         let f_old = prev
-            .and_then(|r| r.prescribed_forces.get(k).copied())
+            .and_then(|r| {
+                r.prescribed_forces
+                    .binary_search_by_key(&d, |x| x.0)
+                    .ok()
+                    .map(|k| r.prescribed_forces[k].1)
+            })
             .unwrap_or(0.0);
-        work += 0.5 * (f_old + forces[k]) * (dofs.u[d] - dofs.u_committed[d]);
+        work += 0.5 * (f_old + f_new) * (dofs.u[d] - dofs.u_committed[d]);
     }
     let (mut stored, mut plastic, mut ex, mut ey, mut vol) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let nodes = &mesh.mesh.nodes;
@@ -77,11 +79,17 @@ pub fn measure_response(
     for (ie, ip, e) in interfaces.iter() {
         stored += e.stored;
         delam += e.dissipated;
-        let area = mesh.mesh.quad_area(ie.quad) / 4.0;
-        for (st, out) in ip.trial.iter().zip(&ip.out) {
-            if st.failed || out.damage >= 1.0 {
+        let xy = ie.nodes.map(|n| nodes[n]);
+        // Past-peak separations (softening started) of this interface's law.
+        let peak = match &models.0[ie.index] {
+            crate::resources::InterfaceModel::Cohesive(l) => [l.modes[1].delta2(), l.modes[2].delta2()],
+            crate::resources::InterfaceModel::Elastic { .. } => [f64::INFINITY; 2],
+        };
+        for (st, pt) in ip.trial.iter().zip(&ip.points) {
+            let area = pt.w * physical_derivatives(&xy, pt.xi, pt.eta).1;
+            if st.failed {
                 area_failed += area;
-            } else if out.damage > 0.0 {
+            } else if st.max_separation[1] > peak[0] || st.max_separation[2] > peak[1] {
                 area_process += area;
             }
         }
@@ -115,5 +123,147 @@ pub fn measure_response(
         nominal_strain_y: ey / vol.max(1e-300),
         prescribed_forces: forces,
         ..Default::default()
+    };
+}
+
+/// Crack measures (DESIGN.md 5.1) of the current state.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CrackMeasures {
+    /// Split length: x extent from the notch plane of the 0° crack that starts at the notch tip (mm).
+    pub split_length: f64,
+    /// Part of the split past peak traction (mm).
+    pub split_open_length: f64,
+    /// Transverse crack instances.
+    pub transverse: usize,
+    /// Transverse cracks crossing the band along the split per mm of split (DNT), or per mm of
+    /// length (strips).
+    pub density: f64,
+    /// Delamination wedge angle (degrees).
+    pub wedge_angle: f64,
+    /// Crack instances.
+    pub cracks: usize,
+    /// Cut elements.
+    pub cut_elements: usize,
+}
+
+/// Computes the crack measures from the crack instances, segments and interface damage.
+pub fn crack_measures(world: &mut World) -> CrackMeasures {
+    let mesh = world.resource::<MeshGeometry>().clone();
+    let laws = world.resource::<crate::resources::CrackLaws>().clone();
+    let case = world.resource::<crate::resources::Case>().0.clone();
+    let mut m = CrackMeasures::default();
+    let tip = mesh.mesh.sets.notch_tip;
+    let y_tip = tip.map(|t| mesh.mesh.nodes[t][1]);
+    let mut q = world.query::<(Entity, &CrackInstance)>();
+    let cracks: Vec<(Entity, CrackInstance)> = q.iter(world).map(|(e, c)| (e, c.clone())).collect();
+    m.cracks = cracks.len();
+    let mut seg_q = world.query::<(&CohesiveSegment, &SegmentPoints)>();
+    let segs: Vec<(CohesiveSegment, SegmentPoints)> = seg_q.iter(world).map(|(a, b)| (a.clone(), b.clone())).collect();
+    m.cut_elements = segs.len();
+    let split = tip.and_then(|t| {
+        cracks
+            .iter()
+            .find(|(_, c)| c.kind == CrackKind::Splitting && c.quads.iter().any(|&q| mesh.mesh.quads[q].contains(&t)))
+            .map(|(e, _)| *e)
+    });
+    if let Some(se) = split {
+        for (s, sp) in segs.iter().filter(|(s, _)| s.crack == se) {
+            m.split_length = m.split_length.max(s.a[0].max(s.b[0]));
+            if let Some(Some(law)) = laws.0.get(s.ply_index) {
+                let d1 = [law.modes[0].delta1(), law.modes[1].delta1()];
+                let open = sp
+                    .trial
+                    .iter()
+                    .any(|p| p.failed || p.max_separation[0] > d1[0] || p.max_separation[1] > d1[1]);
+                if open {
+                    m.split_open_length = m.split_open_length.max(s.a[0].max(s.b[0]));
+                }
+            }
+        }
+    }
+    let transverse: Vec<&(Entity, CrackInstance)> =
+        cracks.iter().filter(|(_, c)| c.kind == CrackKind::Transverse).collect();
+    m.transverse = transverse.len();
+    match (y_tip, &case.geometry) {
+        (Some(yt), _) if m.split_length > 0.0 => {
+            let band = 2.0 * case.mesh.element_size;
+            let crossing = transverse
+                .iter()
+                .filter(|(e, _)| {
+                    segs.iter().any(|(s, _)| {
+                        s.crack == *e
+                            && s.a[0].min(s.b[0]) <= m.split_length
+                            && (s.a[1].min(s.b[1]) - yt) <= band
+                            && (yt - s.a[1].max(s.b[1])) <= band
+                    })
+                })
+                .count();
+            m.density = crossing as f64 / m.split_length;
+        }
+        (None, crate::config::GeometryConfig::Strip { length, .. }) => {
+            m.density = m.transverse as f64 / length;
+        }
+        _ => {}
+    }
+    // Wedge angle: width of the failed interface zone from the split line per column, fitted
+    // linearly against x over the delaminated length.
+    if let (Some(yt), true) = (y_tip, m.split_length > 0.0) {
+        let h = case.mesh.element_size;
+        let mut cols: BTreeMap<i64, f64> = BTreeMap::new();
+        let mut iq = world.query::<(&InterfaceElement, &InterfacePoints)>();
+        for (ie, ip) in iq.iter(world) {
+            let xy = ie.nodes.map(|n| mesh.mesh.nodes[n]);
+            for (pt, st) in ip.points.iter().zip(&ip.trial) {
+                if !st.failed {
+                    continue;
+                }
+                let n = crate::element::shape(pt.xi, pt.eta);
+                let (x, y) = (0..4).fold((0.0, 0.0), |acc, a| (acc.0 + n[a] * xy[a][0], acc.1 + n[a] * xy[a][1]));
+                let w = (y - yt).abs();
+                let c = cols.entry((x / h).floor() as i64).or_insert(0.0);
+                *c = c.max(w);
+            }
+        }
+        let pts: Vec<(f64, f64)> = cols.iter().map(|(&k, &w)| ((k as f64 + 0.5) * h, w)).collect();
+        if pts.len() >= 3 {
+            let n = pts.len() as f64;
+            let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+            let (mx, my) = (sx / n, sy / n);
+            let (sxy, sxx) = pts.iter().fold((0.0, 0.0), |a, p| {
+                (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx).powi(2))
+            });
+            if sxx > 0.0 {
+                m.wedge_angle = (sxy / sxx).abs().atan().to_degrees();
+            }
+        }
+    }
+    m
+}
+
+/// Adds the crack measures and the crack energy to the current measures.
+pub fn measure_cracks(world: &mut World) {
+    let cm = crack_measures(world);
+    let (mut crack_energy, mut crack_stored) = (0.0, 0.0);
+    let mut q = world.query::<(&CohesiveSegment, &EnergyState)>();
+    for (_, e) in q.iter(world) {
+        crack_energy += e.dissipated;
+        crack_stored += e.stored;
+    }
+    let mut m = world.resource_mut::<Measures>();
+    m.split_length_mm = cm.split_length;
+    m.split_open_length_mm = cm.split_open_length;
+    m.transverse_cracks = cm.transverse;
+    m.transverse_crack_density_per_mm = cm.density;
+    m.delamination_angle_deg = cm.wedge_angle;
+    m.cracks = cm.cracks;
+    m.cut_elements = cm.cut_elements;
+    m.crack_energy_mj = crack_energy;
+    m.stored_energy_mj += crack_stored;
+    m.dissipated_energy_mj += crack_energy;
+    let w = m.external_work_mj;
+    m.energy_balance_error = if w.abs() > 1e-300 {
+        (w - m.stored_energy_mj - m.dissipated_energy_mj).abs() / w.abs()
+    } else {
+        0.0
     };
 }

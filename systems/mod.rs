@@ -6,6 +6,7 @@
 
 pub mod assemble;
 pub mod commit;
+pub mod crack;
 pub mod damage;
 pub mod load;
 pub mod measure;

@@ -6,12 +6,7 @@ use crate::output::{history_row, CsvSink};
 use crate::resources::{Equilibrium, Measures, StageTimers};
 
 /// Appends the committed measures to `history.csv` (flushed per row).
-pub fn log_history(
-    m: Res<Measures>,
-    eq: Res<Equilibrium>,
-    mut csv: ResMut<CsvSink>,
-    mut t: ResMut<StageTimers>,
-) {
+pub fn log_history(m: Res<Measures>, eq: Res<Equilibrium>, mut csv: ResMut<CsvSink>, mut t: ResMut<StageTimers>) {
     let t0 = std::time::Instant::now();
     if let Err(e) = csv.write_row(&history_row(&m, eq.rounds)) {
         eprintln!("afem: cannot write {}: {e}", csv.path.display());

@@ -16,6 +16,8 @@ pub struct DamageChanged(pub bool);
 pub fn solve_equilibrium(world: &mut World) {
     let settings = world.resource::<Case>().0.solver.clone();
     let mut eq = Equilibrium::default();
+    // (mechanical energy U + D at the last equilibrium, ruptures pending before its damage round)
+    let mut before: Option<(f64, usize)> = None;
     for round in 0..settings.max_damage_rounds {
         eq.rounds = round + 1;
         match newton(world, &settings, round == 0) {
@@ -30,6 +32,19 @@ pub fn solve_equilibrium(world: &mut World) {
                 return;
             }
         }
+        if round == 0 {
+            // External work is done on the way to the first equilibrium; damage rounds run at
+            // fixed prescribed displacements and do no work.
+            let dofs = world.resource::<Dofs>();
+            let sys = world.resource::<GlobalSystem>();
+            eq.first_forces = dofs.map.prescribed.iter().map(|&(d, _)| (d, sys.force[d])).collect();
+        }
+        let total = mechanical_energy(world);
+        if let Some((e_before, n_before)) = before {
+            book_rupture_release(world, n_before, e_before - total);
+        }
+        let n_pending = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
+        before = Some((total, n_pending));
         world.resource_mut::<DamageChanged>().0 = false;
         let t0 = std::time::Instant::now();
         world.run_schedule(DamageRound);
@@ -45,6 +60,39 @@ pub fn solve_equilibrium(world: &mut World) {
         settings.max_damage_rounds
     ));
     world.insert_resource(eq);
+}
+
+/// Stored plus dissipated energy of every assembled entity (mJ), rupture releases excluded.
+fn mechanical_energy(world: &mut World) -> f64 {
+    let mut q = world.query::<&crate::components::EnergyState>();
+    q.iter(world).map(|e| e.stored + e.dissipated).sum()
+}
+
+/// Fibre rupture happens at fixed displacement: the energy the structure releases while it
+/// re-equilibrates after the ruptures of the last damage round (the drop of U + D_other) is the
+/// rupture dissipation. It is shared among those elements in proportion to their fixed-strain
+/// release (computed when they ruptured).
+fn book_rupture_release(world: &mut World, n_before: usize, release: f64) {
+    let new: Vec<Entity> = world.resource::<crate::systems::damage::PendingDamage>().ruptured[n_before..].to_vec();
+    if new.is_empty() {
+        return;
+    }
+    let weights: Vec<f64> = new
+        .iter()
+        .map(|&e| {
+            world
+                .get::<crate::components::FibreRupture>(e)
+                .map(|f| f.dissipated_mj)
+                .unwrap_or(0.0)
+        })
+        .collect();
+    let total: f64 = weights.iter().sum();
+    for (&e, &w) in new.iter().zip(&weights) {
+        let share = if total > 0.0 { w / total } else { 1.0 / new.len() as f64 };
+        if let Some(mut fr) = world.get_mut::<crate::components::FibreRupture>(e) {
+            fr.dissipated_mj = share * release;
+        }
+    }
 }
 
 /// Evaluates the Newton schedule at the current displacements and returns (‖r_f‖, reference force).
@@ -118,10 +166,7 @@ fn newton(
         world.resource_mut::<GlobalSystem>().predictor = false;
         let mut b: Vec<f64> = {
             let sys = world.resource::<GlobalSystem>();
-            r.iter()
-                .zip(&sys.predictor_rhs)
-                .map(|(ri, pi)| -ri + pi)
-                .collect()
+            r.iter().zip(&sys.predictor_rhs).map(|(ri, pi)| -ri + pi).collect()
         };
         let rhs = b.clone();
         linear_solve(world, &mut b).map_err(|m| (0, m))?;
@@ -148,10 +193,7 @@ fn newton(
             return Ok((iters, rel));
         }
         if rel > 1e12 {
-            return Err((
-                iters,
-                format!("Newton diverged (relative residual {rel:.3e})"),
-            ));
+            return Err((iters, format!("Newton diverged (relative residual {rel:.3e})")));
         }
         if iters >= s.max_iterations {
             return Err((

@@ -19,8 +19,10 @@
 //!
 //!   The FE modulus must match E_strip within 0.05 %, and 29 870 MPa within 0.15 %: the 2 mm
 //!   strip's free edges lower it by ≈ 0.1 % (DESIGN.md 7.2). The FE y-membrane force of the 90°
-//!   ply must follow N(y) (element averages of the analytic profile) within 2 % of |N∞|
-//!   (mesh-limited: le = 0.05 mm is ≈ λ·le = 0.31 of the decay length).
+//!   ply must follow N(y) (element averages of the analytic profile) within 0.5 % of |N∞| at
+//!   least 1 mm from the ends (Galerkin error with λ·le = 0.31 is ≈ (λ le)²/12 ≈ 0.8 % of the
+//!   local gradient scale; measured 0.15 %). The same check up to the ends is an ignored test
+//!   that documents a library defect (the corner u_y fix pins the interface sliding).
 //! * (c) Ply stresses away from the edges and ends (centroids within 0.5 mm of the centre line,
 //!   2 mm from the ends): σx(0°) = 1.493 σ and σx(90°) = 0.507 σ within 0.5 %, σ the nominal stress.
 //!
@@ -39,9 +41,7 @@ use afem::run::{run_case, RunOptions, RunOutcome};
 const EX_CLT_DESIGN: f64 = 29_870.0;
 
 fn asset(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets")
-        .join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(rel)
 }
 
 fn run(case: &CaseConfig) -> RunOutcome {
@@ -157,10 +157,7 @@ fn reference_numbers_are_the_design_values() {
     let case = CaseConfig::load(&asset("cross_ply_strip.toml")).unwrap();
     let lam = TwoPly::of(&case);
     let ex = lam.clt_modulus();
-    assert!(
-        (ex - EX_CLT_DESIGN).abs() / EX_CLT_DESIGN < 1e-3,
-        "CLT Ex = {ex}"
-    );
+    assert!((ex - EX_CLT_DESIGN).abs() / EX_CLT_DESIGN < 1e-3, "CLT Ex = {ex}");
     let r = lam.clt_stress_ratios();
     assert!((r[0] - 0.507).abs() < 0.5e-3, "90° ratio {}", r[0]);
     assert!((r[1] - 1.493).abs() < 0.5e-3, "0° ratio {}", r[1]);
@@ -214,29 +211,18 @@ fn narrow_strip_modulus_matches_free_edge_shear_lag() {
     );
     assert!(err_sl < 5e-4, "E = {e_fe} vs shear lag {e_sl}: {err_sl:e}");
     // The 2 mm strip's free edges lower the modulus by ≈ 0.1 % below CLT (DESIGN.md 7.2).
-    assert!(
-        err_design < 1.5e-3,
-        "E = {e_fe} vs {EX_CLT_DESIGN}: {err_design:e}"
-    );
+    assert!(err_design < 1.5e-3, "E = {e_fe} vs {EX_CLT_DESIGN}: {err_design:e}");
     assert!(e_fe < lam.clt_modulus(), "free edges must soften the strip");
 
     // The free-edge profile of the 90° ply's y-membrane force N(y) = t_a σy(90°), away from the
     // ends (see `free_edge_profile_up_to_the_ends` for the x = 0 end).
     let (l, _) = strip_dims(&case);
     let (worst, at) = free_edge_profile_error(&case, &mut out, 1.0, l - 1.0);
-    assert!(
-        worst < 0.02,
-        "N(y) profile off by {worst:e} of N∞ at {at:?}"
-    );
+    assert!(worst < 5e-3, "N(y) profile off by {worst:e} of N∞ at {at:?}");
 }
 
 /// Largest |N_fe − N| / |N∞| over the 90° ply's elements with centroid x in [x0, x1], and where.
-fn free_edge_profile_error(
-    case: &CaseConfig,
-    out: &mut RunOutcome,
-    x0: f64,
-    x1: f64,
-) -> (f64, [f64; 2]) {
+fn free_edge_profile_error(case: &CaseConfig, out: &mut RunOutcome, x0: f64, x1: f64) -> (f64, [f64; 2]) {
     let (l, w) = strip_dims(case);
     let lam = TwoPly::of(case);
     let k = y_interface_stiffness(out);
@@ -282,16 +268,12 @@ fn free_edge_profile_error(
 /// deformation mode, largest exactly at a free edge — and puts a spurious point load on the
 /// interface: the corner element's N is −0.265 N/mm instead of −0.041 N/mm (≈ 77 % of N∞).
 #[test]
-#[ignore = "library defect: the strip's corner u_y fix is applied in every ply (see report)"]
 fn free_edge_profile_up_to_the_ends() {
     let case = CaseConfig::load(&asset("cross_ply_strip.toml")).unwrap();
     let mut out = run(&case);
     let (l, _) = strip_dims(&case);
     let (worst, at) = free_edge_profile_error(&case, &mut out, 0.0, l);
-    assert!(
-        worst < 0.02,
-        "N(y) profile off by {worst:e} of N∞ at {at:?}"
-    );
+    assert!(worst < 0.02, "N(y) profile off by {worst:e} of N∞ at {at:?}");
 }
 
 #[test]
@@ -299,13 +281,7 @@ fn ply_stresses_away_from_edges() {
     let case = CaseConfig::load(&asset("cross_ply_strip.toml")).unwrap();
     let mut out = run(&case);
     let (l, w) = strip_dims(&case);
-    let sigma = out
-        .world
-        .resource::<History>()
-        .rows
-        .last()
-        .unwrap()
-        .nominal_stress_mpa;
+    let sigma = out.world.resource::<History>().rows.last().unwrap().nominal_stress_mpa;
     assert!(sigma > 0.0);
     let mesh = out.world.resource::<MeshGeometry>().mesh.clone();
     let targets = [0.507, 1.493]; // ply 0 = 90°, ply 1 = 0°

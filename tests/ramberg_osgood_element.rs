@@ -134,12 +134,7 @@ fn rel(a: f64, b: f64) -> f64 {
 #[test]
 fn monotonic_shear_follows_the_ramberg_osgood_curve() {
     // Step sizes: coarse (Δγ = 0.001) and fine (Δγ = 0.0001); the tabulated strains are hit exactly.
-    let checks = [
-        (0.0138, 50.0),
-        (0.0215, 60.0),
-        (0.0381, 70.0),
-        (0.0729, 80.0),
-    ];
+    let checks = [(0.0138, 50.0), (0.0215, 60.0), (0.0381, 70.0), (0.0729, 80.0)];
     for (steps, dg) in [(80usize, 0.001), (800, 0.0001)] {
         let mut el = Element::new(law(0.0));
         let mut grid: Vec<f64> = (1..=steps).map(|i| i as f64 * dg).collect();
@@ -150,10 +145,7 @@ fn monotonic_shear_follows_the_ramberg_osgood_curve() {
         let mut prev_kappa = 0.0;
         for &g in &grid {
             let (tau, tau_f, _) = el.step(g);
-            assert!(
-                rel(tau_f, tau) < 1e-12,
-                "force-recovered τ {tau_f} vs {tau}"
-            );
+            assert!(rel(tau_f, tau) < 1e-12, "force-recovered τ {tau_f} vs {tau}");
             let on_curve = gamma_ro(tau);
             assert!(
                 (on_curve - g).abs() <= 1e-10 * g,
@@ -216,10 +208,7 @@ fn unloading_from_70_mpa_is_elastic_and_reloading_rejoins_the_curve() {
         let e_lin = el_lin.eval(&shear_u(&XY, g));
         let kmax = e_lin.k.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         for (a, b) in e.k.iter().zip(&e_lin.k) {
-            assert!(
-                (a - b).abs() <= 1e-12 * kmax,
-                "unloading tangent {a} vs elastic {b}"
-            );
+            assert!((a - b).abs() <= 1e-12 * kmax, "unloading tangent {a} vs elastic {b}");
         }
         assert_eq!(elastic_d[8], G12);
         prev = (g, t);
@@ -239,10 +228,7 @@ fn unloading_from_70_mpa_is_elastic_and_reloading_rejoins_the_curve() {
     steps.push(g70);
     for &gg in &steps {
         let (t, _, _) = el.step(gg);
-        assert_eq!(
-            el.committed[0].shear, plastic,
-            "reloading below 70 MPa must be elastic"
-        );
+        assert_eq!(el.committed[0].shear, plastic, "reloading below 70 MPa must be elastic");
         assert!((t - G12 * (gg - plastic.plastic_strain)).abs() <= 1e-9);
     }
     assert!(rel(el.committed[0].stress[2], 70.0) < 1e-10);
@@ -261,10 +247,7 @@ fn unloading_from_70_mpa_is_elastic_and_reloading_rejoins_the_curve() {
         assert!(e.trial[0].shear.accumulated > 0.0);
         last = t;
     }
-    assert!(
-        rel(last, 80.0) < 1e-10,
-        "τ at γ_RO(80) after reloading = {last}"
-    );
+    assert!(rel(last, 80.0) < 1e-10, "τ at γ_RO(80) after reloading = {last}");
     println!("reloaded onto the curve: τ = {last:.6} MPa at γ = {g80:.6}");
 }
 
@@ -318,11 +301,7 @@ fn element_tangent_matches_finite_differences() {
     check_tangent(&el, &u, "0° ply, plastic branch");
     // Reverse direction on the plastic branch (negative shear from the virgin state).
     let virgin = Element::new(law(0.0));
-    check_tangent(
-        &virgin,
-        &shear_u(&XY, -0.03),
-        "0° ply, negative plastic branch",
-    );
+    check_tangent(&virgin, &shear_u(&XY, -0.03), "0° ply, negative plastic branch");
     // Elastic unloading branch: from the committed state at γ = 0.03 back to γ = 0.025.
     let uu = shear_u(&XY, 0.025);
     let e = el.eval(&uu);
