@@ -195,6 +195,23 @@ pub fn interface_gauss() -> Vec<IfPoint> {
         .collect()
 }
 
+/// Secant replacement of a softening tangent: where the consistent tangent of a mode is negative
+/// (softening branch), use the secant `t/δ ≥ 0` instead; the matrix then stays positive
+/// semi-definite. Used by the Newton loop's robust fallback (convergence becomes linear).
+pub fn secant_tangent(r: &crate::cohesive::CohesiveResponse, sep: [f64; 3]) -> [f64; 3] {
+    let mut kt = r.tangent;
+    for i in 0..3 {
+        if kt[i] < 0.0 {
+            kt[i] = if sep[i].abs() > 0.0 {
+                (r.traction[i] / sep[i]).max(0.0)
+            } else {
+                0.0
+            };
+        }
+    }
+    kt
+}
+
 /// Interface element over one in-plane quad between a lower and an upper ply, general form.
 ///
 /// Local dofs: the lower ply block (8 dofs, or 16 = [ME1 | ME2] when the lower ply element is cut,
@@ -209,6 +226,7 @@ pub fn interface_kernel(
     lower_len: usize,
     points: &[IfPoint],
     law: InterfaceLaw<'_>,
+    secant: bool,
     committed: &[CohesivePoint],
     trial: &mut [CohesivePoint],
     out: &mut [InterfacePointOut],
@@ -241,9 +259,10 @@ pub fn interface_kernel(
                 let sep = [0.0, s[0], s[1]];
                 let r = l.evaluate(&committed[p], sep);
                 trial[p] = r.state;
+                let kt = if secant { secant_tangent(&r, sep) } else { r.tangent };
                 (
                     [r.traction[1], r.traction[2]],
-                    [r.tangent[1], r.tangent[2]],
+                    [kt[1], kt[2]],
                     l.stored_energy(&r.state, sep),
                     l.dissipated_energy(&r.state),
                     r.damage_index,
@@ -289,7 +308,38 @@ pub fn quad4_interface(
     k: &mut [f64; 256],
     f: &mut [f64; 16],
 ) -> ElementEnergy {
-    interface_kernel(xy, u, 8, &interface_gauss(), law, committed, trial, out, k, f)
+    const G: f64 = 0.577_350_269_189_625_8;
+    const POINTS: [IfPoint; 4] = [
+        IfPoint {
+            xi: -G,
+            eta: -G,
+            w: 1.0,
+            lower_me: 0,
+            upper_me: 0,
+        },
+        IfPoint {
+            xi: G,
+            eta: -G,
+            w: 1.0,
+            lower_me: 0,
+            upper_me: 0,
+        },
+        IfPoint {
+            xi: G,
+            eta: G,
+            w: 1.0,
+            lower_me: 0,
+            upper_me: 0,
+        },
+        IfPoint {
+            xi: -G,
+            eta: G,
+            w: 1.0,
+            lower_me: 0,
+            upper_me: 0,
+        },
+    ];
+    interface_kernel(xy, u, 8, &POINTS, law, false, committed, trial, out, k, f)
 }
 
 /// Output of one cohesive-segment point.
@@ -321,6 +371,7 @@ pub fn crack_segment(
     thickness: f64,
     points: &[[f64; 3]],
     law: &dyn CohesiveLaw,
+    secant: bool,
     committed: &[CohesivePoint],
     trial: &mut [CohesivePoint],
     out: &mut [SegmentPointOut],
@@ -345,6 +396,7 @@ pub fn crack_segment(
             0.0,
         ];
         let r = law.evaluate(&committed[p], sep);
+        let kt = if secant { secant_tangent(&r, sep) } else { r.tangent };
         trial[p] = r.state;
         out[p] = SegmentPointOut {
             separation: [sep[0], sep[1]],
@@ -360,7 +412,7 @@ pub fn crack_segment(
         let mut d = [[0.0; 2]; 2];
         for i in 0..2 {
             for j in 0..2 {
-                d[i][j] = r.tangent[0] * normal[i] * normal[j] + r.tangent[1] * tangent[i] * tangent[j];
+                d[i][j] = kt[0] * normal[i] * normal[j] + kt[1] * tangent[i] * tangent[j];
             }
         }
         for a in 0..4 {

@@ -349,6 +349,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
     }
     world.insert_resource(CrackLaws(crack_laws));
     world.insert_resource(LoadState::default());
+    world.insert_resource(TangentMode::default());
     world.insert_resource(Equilibrium::default());
     world.insert_resource(StageTimers::default());
     world.insert_resource(Measures::default());

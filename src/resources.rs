@@ -250,3 +250,11 @@ pub struct RunInfo {
     /// Threads used for element kernels.
     pub threads: usize,
 }
+
+/// Tangent used by the cohesive kernels: consistent (default), or secant on softening branches
+/// (the Newton loop's fallback when the consistent Newton fails).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct TangentMode {
+    /// Use secant stiffness on softening branches.
+    pub secant: bool,
+}

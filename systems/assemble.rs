@@ -7,7 +7,9 @@ use bevy_ecs::prelude::*;
 use crate::assembly::SparsePattern;
 use crate::components::*;
 use crate::element::{crack_segment, interface_kernel, quad4_ply, InterfaceLaw};
-use crate::resources::{CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, StageTimers};
+use crate::resources::{
+    CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, StageTimers, TangentMode,
+};
 use crate::solver::LinearSolver;
 
 /// Rebuilds the pattern, the scatter slots and the symbolic factorization when the dof topology
@@ -115,6 +117,7 @@ pub fn assemble_plies(
 pub fn assemble_segments(
     dofs: Res<Dofs>,
     laws: Res<CrackLaws>,
+    mode: Res<TangentMode>,
     mut q: Query<(
         &CohesiveSegment,
         &ElementDofs,
@@ -142,6 +145,7 @@ pub fn assemble_segments(
             seg.thickness,
             &sp.points,
             law,
+            mode.secant,
             &sp.committed,
             &mut sp.trial,
             &mut sp.out,
@@ -159,6 +163,7 @@ pub fn assemble_interfaces(
     mesh: Res<MeshGeometry>,
     dofs: Res<Dofs>,
     models: Res<InterfaceModels>,
+    mode: Res<TangentMode>,
     mut q: Query<(
         &InterfaceElement,
         &ElementDofs,
@@ -189,6 +194,7 @@ pub fn assemble_interfaces(
             ip.lower_len,
             &ip.points,
             law,
+            mode.secant,
             &ip.committed,
             &mut ip.trial,
             &mut ip.out,

@@ -20,7 +20,7 @@ pub fn solve_equilibrium(world: &mut World) {
     let mut before: Option<(f64, usize)> = None;
     for round in 0..settings.max_damage_rounds {
         eq.rounds = round + 1;
-        match newton(world, &settings, round == 0) {
+        match newton_with_fallback(world, &settings, round == 0) {
             Ok((iters, res)) => {
                 eq.iterations += iters;
                 eq.residual = res;
@@ -48,6 +48,9 @@ pub fn solve_equilibrium(world: &mut World) {
         world.resource_mut::<DamageChanged>().0 = false;
         let t0 = std::time::Instant::now();
         world.run_schedule(DamageRound);
+        if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+            eprintln!("damage round {round}: changed {}", world.resource::<DamageChanged>().0);
+        }
         world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
         if !world.resource::<DamageChanged>().0 {
             eq.converged = true;
@@ -149,6 +152,57 @@ fn linear_solve(world: &mut World, b: &mut [f64]) -> Result<(), String> {
     Ok(())
 }
 
+/// Consistent-tangent Newton; if it fails, the same attempt is restarted from the same point with
+/// secant stiffness on the softening branches of the cohesive laws (positive semi-definite,
+/// linearly convergent, allowed four times the iterations) to a relaxed residual of 1e-4, then
+/// finished with the consistent tangent (or, failing that, the secant) to the requested
+/// tolerance, before the load stepper cuts back. The iteration limit therefore applies per
+/// phase: an attempt may take up to 10 × `solver.max_iterations` iterations in all.
+fn newton_with_fallback(
+    world: &mut World,
+    s: &crate::config::SolverConfig,
+    predictor: bool,
+) -> Result<(usize, f64), (usize, String)> {
+    let u0 = world.resource::<Dofs>().u.clone();
+    let (it1, msg) = match newton(world, s, predictor) {
+        Ok(r) => return Ok(r),
+        Err(e) => e,
+    };
+    // Secant phase from the same start, to a relaxed residual (1e-4) or the requested one.
+    world.resource_mut::<Dofs>().u.copy_from_slice(&u0);
+    let mut relaxed = s.clone();
+    relaxed.max_iterations = 4 * s.max_iterations;
+    relaxed.residual_tolerance = s.residual_tolerance.max(1e-4);
+    relaxed.energy_tolerance = s.energy_tolerance.max(1e-6);
+    world.resource_mut::<crate::resources::TangentMode>().secant = true;
+    let r = newton(world, &relaxed, predictor);
+    world.resource_mut::<crate::resources::TangentMode>().secant = false;
+    let (it2, rel2) = match r {
+        Ok(v) => v,
+        Err((it2, msg2)) => return Err((it1 + it2, format!("{msg}; secant fallback: {msg2}"))),
+    };
+    if rel2 <= s.residual_tolerance {
+        return Ok((it1 + it2, rel2));
+    }
+    // Close to equilibrium: finish with the consistent tangent, else with the secant.
+    let u1 = world.resource::<Dofs>().u.clone();
+    match newton(world, s, false) {
+        Ok((it3, rel)) => Ok((it1 + it2 + it3, rel)),
+        Err((it3, _)) => {
+            world.resource_mut::<Dofs>().u.copy_from_slice(&u1);
+            world.resource_mut::<crate::resources::TangentMode>().secant = true;
+            let mut full = s.clone();
+            full.max_iterations = 4 * s.max_iterations;
+            let r = newton(world, &full, false);
+            world.resource_mut::<crate::resources::TangentMode>().secant = false;
+            match r {
+                Ok((it4, rel)) => Ok((it1 + it2 + it3 + it4, rel)),
+                Err((it4, msg4)) => Err((it1 + it2 + it3 + it4, format!("{msg}; secant fallback: {msg4}"))),
+            }
+        }
+    }
+}
+
 /// Newton–Raphson at fixed load. With `predictor`, the first iteration is the tangent predictor
 /// `K_ff δu_f = −r_f − K_fp Δu_p` at the converged state, after which the prescribed increments are
 /// applied. Converged when ‖r_f‖ ≤ tol_r · max(F_ref, ε) and |δu·r| ≤ tol_e · |δu₀·r₀|.
@@ -188,6 +242,20 @@ fn newton(
             return Err((iters, "residual is not finite".into()));
         }
         let rel = rn / fref.max(1e-12);
+        if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+            let mut qi = world.query::<&crate::components::InterfacePoints>();
+            let fi: usize = qi
+                .iter(world)
+                .map(|p| p.trial.iter().filter(|t| t.failed).count())
+                .sum();
+            let mut qs = world.query::<&crate::components::SegmentPoints>();
+            let fs: usize = qs
+                .iter(world)
+                .map(|p| p.trial.iter().filter(|t| t.failed).count())
+                .sum();
+            let ns: usize = qs.iter(world).count();
+            eprintln!("newton it {iters} rel {rel:.3e} fref {fref:.3e} failed interface pts {fi} segment pts {fs} of {ns} segs");
+        }
         let energy_ok = energy0 == 0.0 || last_energy <= s.energy_tolerance * energy0;
         if rel <= s.residual_tolerance && energy_ok {
             return Ok((iters, rel));
@@ -226,7 +294,9 @@ fn newton(
                 f_new = f2;
             }
         }
-        last_energy = (alpha * s0).abs();
+        // Energy norm of the new residual along the last correction (no lag: the test applies
+        // to the iterate just computed).
+        last_energy = (alpha * dot(&b, &r_new)).abs();
         r = r_new;
         fref = f_new;
     }

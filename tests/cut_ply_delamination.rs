@@ -40,7 +40,9 @@
 //! deviation of F/width from N_c over the plateau must decrease strictly from mesh to mesh
 //! (h = 0.05, 0.025, 0.0125 mm, i.e. l∞/h = 20, 41, 81); energy ratios within 2 % (and E_zone
 //! within 2 % of its reference on the finest mesh); energy balance
-//! |W − U − D|/W ≤ 1 % on every increment; softening-zone length within 5 % of l on the finest mesh.
+//! |W − U − D|/W ≤ 1 % on every increment; softening-zone length within 5 % of l on the finest mesh,
+//! and the reported `process_zone_area_mm2` equal to it (1e-9 mm²) and within 5 % + h of l on every
+//! plateau increment.
 //! "Plateau" = increments whose delaminated length exceeds 2 mm, well past the zone; the crack tip
 //! stays ≥ 8 mm from the clamped end x = 0 (1/λ = 0.16 mm), so the far field is uniform.
 //!
@@ -448,4 +450,26 @@ fn softening_zone_length_matches_the_shear_lag_solution() {
         fine.zone_length,
         r.zone
     );
+    // The reported process-zone area (DESIGN.md 5.1: interface area in the process zone, reported
+    // apart from the delaminated area) is this softening zone, on every mesh and every plateau
+    // increment — not the elastic shear-lag region ahead of it, where D = GII/GIIc > 0 already.
+    for m in runs {
+        let last = m.rows.last().unwrap().process_zone_area_mm2 / WIDTH;
+        assert!(
+            (last - m.zone_length).abs() <= 1e-9,
+            "nx {}: reported process zone {last} mm vs softening points {} mm",
+            m.nx,
+            m.zone_length
+        );
+        for row in m.plateau() {
+            let z = row.process_zone_area_mm2 / WIDTH;
+            assert!(
+                (z - r.zone).abs() < 0.05 * r.zone + m.h,
+                "nx {} increment {}: process zone {z} mm vs {} mm",
+                m.nx,
+                row.increment,
+                r.zone
+            );
+        }
+    }
 }

@@ -15,11 +15,15 @@
 //!    rejected attempt they take the same decisions: every history row, every committed displacement,
 //!    every interface and ply integration-point state must agree.
 //! 2. `rejected_attempts_mid_run_leave_no_trace`: run A replays B's accepted load levels through the
-//!    `Increment` schedule exactly as `run_load_steps` does, but before every accepted level it makes an
+//!    `Increment` schedule exactly as `run_load_steps` does (including its
+//!    `systems::damage::rollback_pending_damage` after a rejection), but before every accepted level it makes an
 //!    attempt far ahead (ΔU = 0.06 mm, `max_iterations = 1`) that must be rejected, including from
 //!    states with a softening zone and a delamination. The rejected attempts are checked to have
 //!    produced trial states that differ from the committed ones (failed points, other displacements),
 //!    so a leak would show.
+//!
+//! Intra-ply cracking is off here: inserted cracks are deliberately kept after a rejected attempt
+//! (systems/crack.rs), so with it on a rejected attempt can leave a trace.
 //!
 //! Tolerance: 1e-12 relative (to the largest magnitude of each compared quantity) for displacements,
 //! reactions, energies, stresses, strains and maximum separations; exact equality for failure flags,

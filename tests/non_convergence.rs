@@ -1,0 +1,213 @@
+//! A run that cannot converge stops cleanly with its results so far (DESIGN.md 5: "non-convergence is a
+//! status the load stepper acts on, never a panic"; "until then the run must stop cleanly with its
+//! results so far"; CLI exit codes 0 ok, 2 input error, 3 stopped early).
+//!
+//! Reference: the softening cut-ply case of `assets/verification/cut_ply_delamination.toml` with
+//! `solver.max_iterations = 1`, `solver.residual_tolerance = 1e-10` and
+//! `load.min_increment_fraction = 0.75`. The Yang & Cox law is piecewise linear, so while no integration
+//! point changes branch the tangent predictor is exact (residual at round-off) and an increment
+//! converges in its one allowed iteration; the first increment in which points pass the peak traction
+//! cannot reach 1e-10 within the limit (nor within a linearly convergent fallback of a few iterations,
+//! which the solver may try), its half step is below the smallest allowed step, and the run must stop
+//! there, long before U_max.
+//! The binary is run as `afem run CASE --out DIR --threads 1 --quiet --no-rerun`.
+//!
+//! Checks (exact unless stated): exit code 3; `summary.json` exists, its `termination` says
+//! "no convergence" and names the Newton limit, `completed` is false, `increments` equals the number of
+//! `history.csv` rows; `history.csv` has the header `afem::output::HISTORY_COLUMNS`, every row has all
+//! columns and parses, increments run 1, 2, …, n, U increases, the last U is short of U_max; every value equals, bit for bit (the CSV writes shortest round-trip floats),
+//! the history of the same case run in-process through `afem::run::run_case`, which must report
+//! `Termination::NoConvergence` after the same n increments.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use afem::config::CaseConfig;
+use afem::output::HISTORY_COLUMNS;
+use afem::pipeline::Termination;
+use afem::resources::{History, Measures};
+use afem::run::{run_case, RunOptions};
+
+/// Writes the failing case next to the test's scratch directory and returns its path.
+fn write_case(dir: &Path) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text =
+        std::fs::read_to_string(root.join("assets/verification/cut_ply_delamination.toml")).expect("asset readable");
+    let mut t: toml::Table = toml::from_str(&text).expect("asset is TOML");
+    let card = root.join("assets/materials/e_glass_913.toml");
+    t.insert("name".into(), "cut_ply_non_convergence".into());
+    t.insert(
+        "material_files".into(),
+        toml::Value::Array(vec![card.to_string_lossy().into_owned().into()]),
+    );
+    let solver = t
+        .entry("solver")
+        .or_insert_with(|| toml::Table::new().into())
+        .as_table_mut()
+        .expect("[solver] table");
+    solver.insert("max_iterations".into(), 1.into());
+    solver.insert("residual_tolerance".into(), 1e-10.into());
+    let load = t.get_mut("load").and_then(|v| v.as_table_mut()).expect("[load] table");
+    load.insert("min_increment_fraction".into(), 0.75.into());
+    let path = dir.join("case.toml");
+    std::fs::write(&path, toml::to_string(&t).expect("serialises")).expect("case written");
+    path
+}
+
+fn scratch_dir() -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("non_convergence");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// Values of the columns that the in-process history can be compared with.
+fn expected(m: &Measures, column: &str) -> Option<f64> {
+    Some(match column {
+        "increment" => m.increment as f64,
+        "applied_displacement_mm" => m.applied_displacement_mm,
+        "gauge_displacement_mm" => m.gauge_displacement_mm,
+        "nominal_stress_mpa" => m.nominal_stress_mpa,
+        "reaction_force_n" => m.reaction_force_n,
+        "delaminated_area_mm2" => m.delaminated_area_mm2,
+        "process_zone_area_mm2" => m.process_zone_area_mm2,
+        "dissipated_energy_mj" => m.dissipated_energy_mj,
+        "external_work_mj" => m.external_work_mj,
+        "stored_energy_mj" => m.stored_energy_mj,
+        "delamination_energy_mj" => m.delamination_energy_mj,
+        "energy_balance_error" => m.energy_balance_error,
+        "newton_iterations" => m.newton_iterations as f64,
+        _ => return None,
+    })
+}
+
+#[test]
+fn stops_with_exit_code_3_and_keeps_a_complete_history() {
+    let dir = scratch_dir();
+    let case_path = write_case(&dir);
+    let out = dir.join("out");
+    let output = Command::new(env!("CARGO_BIN_EXE_afem"))
+        .arg("run")
+        .arg(&case_path)
+        .arg("--out")
+        .arg(&out)
+        .args(["--threads", "1", "--quiet", "--no-rerun"])
+        .output()
+        .expect("the binary runs");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(
+        output.status.code(),
+        Some(3),
+        "exit code\nstdout: {stdout}\nstderr: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "the binary panicked: {stderr}");
+
+    // summary.json
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json written"))
+            .expect("summary.json is JSON");
+    let termination = summary["termination"].as_str().expect("termination string");
+    assert!(termination.contains("no convergence"), "termination: {termination}");
+    assert!(
+        termination.contains("did not converge in 1 iterations"),
+        "the reason names the Newton limit: {termination}"
+    );
+    assert_eq!(summary["completed"].as_bool(), Some(false));
+    let increments = summary["increments"].as_u64().expect("increments") as usize;
+    assert!(increments >= 10, "only {increments} increments converged");
+
+    // history.csv
+    let csv = std::fs::read_to_string(out.join("history.csv")).expect("history.csv written");
+    assert!(csv.ends_with('\n'), "history.csv ends with a complete line");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    assert_eq!(header, HISTORY_COLUMNS.to_vec(), "history.csv header");
+    let rows: Vec<Vec<f64>> = lines
+        .enumerate()
+        .map(|(k, line)| {
+            let fields: Vec<&str> = line.split(',').collect();
+            assert_eq!(
+                fields.len(),
+                header.len(),
+                "row {}: {} fields, header has {}",
+                k + 1,
+                fields.len(),
+                header.len()
+            );
+            fields
+                .iter()
+                .zip(&header)
+                .map(|(f, h)| {
+                    let v: f64 = f
+                        .parse()
+                        .unwrap_or_else(|_| panic!("row {}, column {h}: {f:?} is no number", k + 1));
+                    assert!(v.is_finite(), "row {}, column {h}: {v}", k + 1);
+                    v
+                })
+                .collect()
+        })
+        .collect();
+    assert_eq!(rows.len(), increments, "history rows = summary increments");
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (ci, cu, cn) = (
+        col("increment"),
+        col("applied_displacement_mm"),
+        col("newton_iterations"),
+    );
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r[ci], (k + 1) as f64, "increments are numbered 1, 2, …");
+        assert!(r[cn] >= 1.0, "row {}: at least one Newton iteration", k + 1);
+        if k > 0 {
+            assert!(r[cu] > rows[k - 1][cu], "U increases");
+        }
+    }
+    let case = CaseConfig::load(&case_path).expect("written case loads");
+    let last_u = rows.last().unwrap()[cu];
+    assert!(last_u < case.load.max_displacement, "stopped before U_max");
+    assert_eq!(
+        rows.last().unwrap()[ci] as usize,
+        increments,
+        "the last row is the last converged increment"
+    );
+
+    // The same case in-process: same stop, same numbers.
+    let run = run_case(
+        &case,
+        &RunOptions {
+            out_dir: None,
+            threads: 1,
+            rerun: false,
+        },
+        |_| {},
+    )
+    .expect("in-process run");
+    assert!(
+        matches!(run.termination, Termination::NoConvergence(_)),
+        "{:?}",
+        run.termination
+    );
+    assert!(!run.summary.completed);
+    let history = run.world.resource::<History>();
+    assert_eq!(history.rows.len(), rows.len());
+    let mut compared = 0;
+    for (k, (m, r)) in history.rows.iter().zip(&rows).enumerate() {
+        for (c, name) in header.iter().enumerate() {
+            if let Some(v) = expected(m, name) {
+                assert_eq!(
+                    v.to_bits(),
+                    r[c].to_bits(),
+                    "row {}, column {name}: csv {} vs in-process {v}",
+                    k + 1,
+                    r[c]
+                );
+                compared += 1;
+            }
+        }
+    }
+    eprintln!(
+        "stopped after {increments} increments at U = {last_u} mm ({termination}); {compared} values \
+         compared bit for bit with the in-process run"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
