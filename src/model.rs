@@ -244,6 +244,21 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
         }
     }
 
+    // Delamination: element size against the mode II zone of the interface law (with the shear
+    // modulus G12 of the upper ply).
+    if case.mechanisms.delamination {
+        for (i, model) in models.iter().enumerate() {
+            if let InterfaceModel::Cohesive(l) = model {
+                let lz = l.modes[1].zone_length(case.ply_material(i).g12);
+                if hmax > lz {
+                    report.warnings.push(format!(
+                        "interface {i}: element size {hmax:.3} mm exceeds the mode II cohesive-zone length estimate {lz:.3} mm"
+                    ));
+                }
+            }
+        }
+    }
+
     // Dofs and boundary conditions.
     let n_dofs = 2 * n_plies * n_nodes;
     let dof = |p: usize, n: usize, c: usize| 2 * (p * n_nodes + n) + c;

@@ -296,7 +296,7 @@ fn newton(
         }
         // Energy norm of the new residual along the last correction (no lag: the test applies
         // to the iterate just computed).
-        last_energy = (alpha * dot(&b, &r_new)).abs();
+        last_energy = (alpha * s0).abs();
         r = r_new;
         fref = f_new;
     }
