@@ -133,7 +133,20 @@ pub fn run_case(
     opts: &RunOptions,
     on_increment: impl FnMut(&bevy_ecs::world::World),
 ) -> Result<RunOutcome, RunError> {
+    run_case_with(case, opts, |_| {}, on_increment)
+}
+
+/// Like [`run_case`], with `customize` called on the built world before the first increment:
+/// the hook through which a user adds systems (a new damage mechanism, a probe) to the
+/// schedules of [`crate::pipeline`] without editing the library.
+pub fn run_case_with(
+    case: &CaseConfig,
+    opts: &RunOptions,
+    customize: impl FnOnce(&mut bevy_ecs::world::World),
+    on_increment: impl FnMut(&bevy_ecs::world::World),
+) -> Result<RunOutcome, RunError> {
     let (mut world, report) = build_world(case, opts.threads)?;
+    customize(&mut world);
     if let Some(dir) = &opts.out_dir {
         std::fs::create_dir_all(dir).map_err(|e| out_err(dir, e))?;
         let csv = CsvSink::create(dir).map_err(|e| out_err(&dir.join("history.csv"), e))?;
