@@ -19,19 +19,7 @@ use std::path::Path;
 
 use afem::config::CaseConfig;
 use afem::resources::{GlobalSystem, History, StageTimers};
-use afem::run::{run_case, RunOptions};
-
-fn peak_rss_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
-        })
-        .map(|kb| kb / 1024.0)
-        .unwrap_or(f64::NAN)
-}
+use afem::run::{peak_rss_mib, run_case, RunOptions};
 
 fn main() {
     let short = std::env::args().any(|a| a == "--short");

@@ -226,6 +226,8 @@ pub struct CutElement {
     pub split: usize,
     /// Sub-domain polygons Ω1, Ω2 (mm).
     pub poly: [Vec<[f64; 2]>; 2],
+    /// Local edges (k joins nodes k, k+1) holding the segment's end points.
+    pub edges: [usize; 2],
 }
 
 /// A cohesive segment (an entity): the crack inside one cut element.

@@ -410,6 +410,12 @@ pub struct SolverConfig {
     /// Line search on/off. Default true.
     #[serde(default = "default_true")]
     pub line_search: bool,
+    /// Stall acceptance (-): when every Newton phase (consistent, secant, consistent, secant)
+    /// fails but the last iterate's relative residual is at most this, the attempt is accepted
+    /// and counted in `summary.json` (`stalled_attempts`) and the history's `relative_residual`.
+    /// Default: equal to `residual_tolerance` (disabled).
+    #[serde(default)]
+    pub stall_tolerance: Option<f64>,
     /// Largest number of damage/re-equilibration rounds at one load level (-). Default 50.
     #[serde(default = "default_rounds")]
     pub max_damage_rounds: usize,
@@ -439,6 +445,7 @@ impl Default for SolverConfig {
             max_iterations: default_max_iter(),
             easy_iterations: default_easy(),
             line_search: true,
+            stall_tolerance: None,
             max_damage_rounds: default_rounds(),
         }
     }

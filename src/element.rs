@@ -181,18 +181,39 @@ pub struct IfPoint {
     pub upper_me: u8,
 }
 
+const fn gauss_if(p: ParentPoint) -> IfPoint {
+    IfPoint {
+        xi: p[0],
+        eta: p[1],
+        w: p[2],
+        lower_me: 0,
+        upper_me: 0,
+    }
+}
+
 /// The 2×2 Gauss points of an interface over two uncut ply elements.
+pub const INTERFACE_GAUSS: [IfPoint; 4] = [
+    gauss_if(GAUSS_2X2[0]),
+    gauss_if(GAUSS_2X2[1]),
+    gauss_if(GAUSS_2X2[2]),
+    gauss_if(GAUSS_2X2[3]),
+];
+
+/// [`INTERFACE_GAUSS`] as a vector (the component's storage).
 pub fn interface_gauss() -> Vec<IfPoint> {
-    GAUSS_2X2
-        .iter()
-        .map(|p| IfPoint {
-            xi: p[0],
-            eta: p[1],
-            w: p[2],
-            lower_me: 0,
-            upper_me: 0,
-        })
-        .collect()
+    INTERFACE_GAUSS.to_vec()
+}
+
+/// How the cohesive kernels evaluate their laws inside a Newton attempt.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CohesiveMode {
+    /// Secant stiffness on softening branches (see [`secant_tangent`]).
+    pub secant: bool,
+    /// A point that failed (D ≥ 1) in an earlier iterate of the same attempt stays failed: the
+    /// traction drop at D = 1 is discontinuous, and letting a point fail and heal from one
+    /// iterate to the next stalls Newton. The trial states are reset to the committed ones at the
+    /// start of every attempt, so a rejected attempt still leaves no trace.
+    pub sticky_failure: bool,
 }
 
 /// Secant replacement of a softening tangent: where the consistent tangent of a mode is negative
@@ -226,7 +247,7 @@ pub fn interface_kernel(
     lower_len: usize,
     points: &[IfPoint],
     law: InterfaceLaw<'_>,
-    secant: bool,
+    mode: CohesiveMode,
     committed: &[CohesivePoint],
     trial: &mut [CohesivePoint],
     out: &mut [InterfacePointOut],
@@ -257,9 +278,15 @@ pub fn interface_kernel(
             }
             InterfaceLaw::Cohesive(l) => {
                 let sep = [0.0, s[0], s[1]];
-                let r = l.evaluate(&committed[p], sep);
+                let mut base = committed[p];
+                base.failed |= mode.sticky_failure && trial[p].failed;
+                let r = l.evaluate(&base, sep);
                 trial[p] = r.state;
-                let kt = if secant { secant_tangent(&r, sep) } else { r.tangent };
+                let kt = if mode.secant {
+                    secant_tangent(&r, sep)
+                } else {
+                    r.tangent
+                };
                 (
                     [r.traction[1], r.traction[2]],
                     [kt[1], kt[2]],
@@ -308,38 +335,19 @@ pub fn quad4_interface(
     k: &mut [f64; 256],
     f: &mut [f64; 16],
 ) -> ElementEnergy {
-    const G: f64 = 0.577_350_269_189_625_8;
-    const POINTS: [IfPoint; 4] = [
-        IfPoint {
-            xi: -G,
-            eta: -G,
-            w: 1.0,
-            lower_me: 0,
-            upper_me: 0,
-        },
-        IfPoint {
-            xi: G,
-            eta: -G,
-            w: 1.0,
-            lower_me: 0,
-            upper_me: 0,
-        },
-        IfPoint {
-            xi: G,
-            eta: G,
-            w: 1.0,
-            lower_me: 0,
-            upper_me: 0,
-        },
-        IfPoint {
-            xi: -G,
-            eta: G,
-            w: 1.0,
-            lower_me: 0,
-            upper_me: 0,
-        },
-    ];
-    interface_kernel(xy, u, 8, &POINTS, law, false, committed, trial, out, k, f)
+    interface_kernel(
+        xy,
+        u,
+        8,
+        &INTERFACE_GAUSS,
+        law,
+        CohesiveMode::default(),
+        committed,
+        trial,
+        out,
+        k,
+        f,
+    )
 }
 
 /// Output of one cohesive-segment point.
@@ -371,7 +379,7 @@ pub fn crack_segment(
     thickness: f64,
     points: &[[f64; 3]],
     law: &dyn CohesiveLaw,
-    secant: bool,
+    mode: CohesiveMode,
     committed: &[CohesivePoint],
     trial: &mut [CohesivePoint],
     out: &mut [SegmentPointOut],
@@ -395,8 +403,14 @@ pub fn crack_segment(
             w[0] * tangent[0] + w[1] * tangent[1],
             0.0,
         ];
-        let r = law.evaluate(&committed[p], sep);
-        let kt = if secant { secant_tangent(&r, sep) } else { r.tangent };
+        let mut base = committed[p];
+        base.failed |= mode.sticky_failure && trial[p].failed;
+        let r = law.evaluate(&base, sep);
+        let kt = if mode.secant {
+            secant_tangent(&r, sep)
+        } else {
+            r.tangent
+        };
         trial[p] = r.state;
         out[p] = SegmentPointOut {
             separation: [sep[0], sep[1]],

@@ -335,6 +335,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
         topology: 0,
         base_prescribed: pres.clone(),
         ghost_parent: Default::default(),
+        ghost_inherits: Default::default(),
     });
     world.insert_resource(GlobalSystem {
         built_for: u64::MAX,
@@ -375,6 +376,8 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
     });
     world.insert_resource(CsvSink::default());
     world.insert_resource(crate::systems::solve::DamageChanged(false));
+    world.insert_resource(crate::systems::solve::LastResidual(0.0, 0.0));
+    world.insert_resource(crate::systems::solve::StalledIncrements(0));
     world.insert_resource(crate::systems::damage::PendingDamage::default());
 
     // Entities: plies, ply elements, interface elements.

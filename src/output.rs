@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::resources::Measures;
 
 /// The columns of `history.csv`, in order.
-pub const HISTORY_COLUMNS: [&str; 25] = [
+pub const HISTORY_COLUMNS: [&str; 26] = [
     "increment",
     "applied_displacement_mm",
     "gauge_displacement_mm",
@@ -34,11 +34,12 @@ pub const HISTORY_COLUMNS: [&str; 25] = [
     "nominal_strain_y",
     "damage_rounds",
     "rupture_energy_mj",
+    "relative_residual",
 ];
 
 /// Formats one history row (floats in shortest round-trip form, so rows are bit-exact).
 pub fn history_row(m: &Measures, rounds: usize) -> String {
-    let v: [String; 25] = [
+    let v: [String; 26] = [
         m.increment.to_string(),
         format!("{:e}", m.applied_displacement_mm),
         format!("{:e}", m.gauge_displacement_mm),
@@ -64,6 +65,7 @@ pub fn history_row(m: &Measures, rounds: usize) -> String {
         format!("{:e}", m.nominal_strain_y),
         rounds.to_string(),
         format!("{:e}", m.rupture_energy_mj),
+        format!("{:e}", m.relative_residual),
     ];
     v.join(",")
 }

@@ -80,6 +80,8 @@ pub struct Dofs {
     pub base_prescribed: Vec<(usize, f64)>,
     /// Ghost dof → the physical dof it copies.
     pub ghost_parent: std::collections::BTreeMap<usize, usize>,
+    /// Ghost dofs that inherit their physical dof's Dirichlet condition.
+    pub ghost_inherits: std::collections::BTreeSet<usize>,
 }
 
 /// Mesh adjacency and entity lookup tables, built once.
@@ -213,6 +215,8 @@ pub struct Measures {
     pub crack_energy_mj: f64,
     /// Energy released by fibre rupture (mJ).
     pub rupture_energy_mj: f64,
+    /// Relative residual of the accepted equilibrium (-).
+    pub relative_residual: f64,
     /// |W − U − D| / W (-).
     pub energy_balance_error: f64,
     /// Interface process-zone area (mm²): points past the peak traction (softening) but not failed.
@@ -253,8 +257,31 @@ pub struct RunInfo {
 
 /// Tangent used by the cohesive kernels: consistent (default), or secant on softening branches
 /// (the Newton loop's fallback when the consistent Newton fails).
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug)]
 pub struct TangentMode {
     /// Use secant stiffness on softening branches.
     pub secant: bool,
+    /// Keep points failed in an earlier iterate of the attempt failed (see
+    /// [`crate::element::CohesiveMode::sticky_failure`]). Off by default: on the DNT it let the
+    /// overshoot of early iterates fail interface points for good (spurious delamination).
+    pub sticky_failure: bool,
+}
+
+impl Default for TangentMode {
+    fn default() -> Self {
+        Self {
+            secant: false,
+            sticky_failure: false,
+        }
+    }
+}
+
+impl TangentMode {
+    /// The kernels' view of the mode.
+    pub fn cohesive(&self) -> crate::element::CohesiveMode {
+        crate::element::CohesiveMode {
+            secant: self.secant,
+            sticky_failure: self.sticky_failure,
+        }
+    }
 }

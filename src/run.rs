@@ -35,6 +35,19 @@ pub struct RunOptions {
     pub rerun: bool,
 }
 
+/// Peak resident memory of this process so far (MiB), from `/proc/self/status` (NaN elsewhere).
+pub fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+        })
+        .map(|kb| kb / 1024.0)
+        .unwrap_or(f64::NAN)
+}
+
 /// `summary.json`.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Summary {
@@ -72,6 +85,14 @@ pub struct Summary {
     pub lu_fallbacks: usize,
     /// Wall time per stage (s).
     pub stage_times_s: StageTimers,
+    /// Peak resident memory of the process (MiB).
+    pub peak_memory_mib: f64,
+    /// Newton attempts accepted by the stall rule (`solver.stall_tolerance`).
+    pub stalled_attempts: usize,
+    /// Dofs at the end (ghost dofs added by augmentation included).
+    pub dofs_end: usize,
+    /// Crack instances at the end.
+    pub cracks: usize,
     /// Model facts.
     pub model: ModelReport,
 }
@@ -122,6 +143,10 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         numeric_factorizations: sys.counters.numeric_factorizations,
         lu_fallbacks: sys.counters.lu_fallbacks,
         stage_times_s: *world.resource::<StageTimers>(),
+        peak_memory_mib: peak_rss_mib(),
+        stalled_attempts: world.resource::<crate::systems::solve::StalledIncrements>().0,
+        dofs_end: world.resource::<Dofs>().map.n_dofs,
+        cracks: h.rows.last().map(|r| r.cracks).unwrap_or(0),
         model: report.clone(),
     }
 }

@@ -15,8 +15,8 @@
 //!   (shear lag) before the next crack is placed, so spacing comes from the stress recovery.
 //! * **Ghost nodes**: one ghost per (crack, node), shared by consecutive cut elements; ghosts of
 //!   nodes on a tip edge (an exit edge with an uncut neighbour) are tied to the physical node;
-//!   untied ghosts get their own dofs, initialised to the physical node's displacement and
-//!   inheriting its Dirichlet condition.
+//!   untied ghosts get their own dofs, initialised to the physical node's displacement; a ghost
+//!   inherits its node's Dirichlet condition only where the crack crosses the constrained edge.
 //! * **History**: new integration points take the state of the nearest old point.
 //! * **Interfaces**: points on the overlay of the partitions of the ply elements above and below.
 //!
@@ -367,6 +367,7 @@ fn insert_element(
             side: cut.side,
             split,
             poly: cut.poly.clone(),
+            edges: [cut.edge_a, cut.edge_b],
         },
         LocalSystem {
             k: vec![0.0; 256],
@@ -447,7 +448,8 @@ fn rebuild_interface_points(world: &mut World, mesh: &MeshGeometry, topo: &Topol
 fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &BTreeSet<Entity>) {
     let n_nodes = mesh.mesh.nodes.len();
     let phys = |p: usize, n: usize, c: usize| 2 * (p * n_nodes + n) + c;
-    let mut new_ghosts: Vec<(usize, usize)> = Vec::new(); // (ghost dof, physical dof)
+    let mut new_ghosts: Vec<(usize, usize, bool)> = Vec::new(); // (ghost dof, physical dof, inherits its condition)
+    let base_fixed: BTreeSet<usize> = world.resource::<Dofs>().base_prescribed.iter().map(|p| p.0).collect();
     let mut n_dofs = world.resource::<Dofs>().map.n_dofs;
     for &c in touched {
         let ci = world.get::<CrackInstance>(c).expect("crack").clone();
@@ -460,6 +462,20 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
                 tied.insert(q[(t.edge + 1) % 4]);
             }
         }
+        // Boundary edges crossed by the crack: a ghost copies its node's Dirichlet condition only
+        // when the crack crosses a constrained edge through that node (the ghost's mathematical
+        // element then covers part of that edge); a crack that runs beside a constrained edge
+        // leaves the ghost free (its ME does not touch the boundary there).
+        let crossed: Vec<[usize; 2]> = ci
+            .elements
+            .iter()
+            .zip(&ci.quads)
+            .flat_map(|(&e, &q)| {
+                let nodes = mesh.mesh.quads[q];
+                let edges = world.get::<CutElement>(e).map(|c| c.edges).unwrap_or([0, 0]);
+                edges.map(|k| [nodes[k], nodes[(k + 1) % 4]])
+            })
+            .collect();
         {
             let mut gs = world.get_mut::<GhostNodeSet>(ci.ghosts).expect("ghosts");
             for (&n, g) in gs.nodes.iter_mut() {
@@ -467,8 +483,12 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
                     let dx = n_dofs;
                     n_dofs += 2;
                     g.dofs = Some([dx, dx + 1]);
-                    new_ghosts.push((dx, phys(ci.ply_index, n, 0)));
-                    new_ghosts.push((dx + 1, phys(ci.ply_index, n, 1)));
+                    for c in 0..2 {
+                        let inherit = crossed.iter().any(|edge| {
+                            edge.contains(&n) && edge.iter().all(|&m| base_fixed.contains(&phys(ci.ply_index, m, c)))
+                        });
+                        new_ghosts.push((dx + c, phys(ci.ply_index, n, c), inherit));
+                    }
                 }
             }
         }
@@ -533,11 +553,14 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
     dofs.u_committed.resize(n_dofs, 0.0);
     dofs.du_prescribed.resize(n_dofs, 0.0);
     let mut ghost_of: BTreeMap<usize, usize> = BTreeMap::new();
-    for (g, p) in new_ghosts {
+    for (g, p, inherit) in new_ghosts {
         dofs.u[g] = dofs.u[p];
         dofs.u_committed[g] = dofs.u_committed[p];
-        dofs.du_prescribed[g] = dofs.du_prescribed[p];
+        dofs.du_prescribed[g] = if inherit { dofs.du_prescribed[p] } else { 0.0 };
         ghost_of.insert(g, p);
+        if inherit {
+            dofs.ghost_inherits.insert(g);
+        }
     }
     // Keep inherited conditions of older ghosts too.
     for (&g, &p) in dofs.ghost_parent.iter() {
@@ -546,7 +569,9 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
     let mut pres: Vec<(usize, f64)> = dofs.base_prescribed.clone();
     for (&g, &p) in &ghost_of {
         if let Some(&f) = base.get(&p) {
-            pres.push((g, f));
+            if dofs.ghost_inherits.contains(&g) {
+                pres.push((g, f));
+            }
         }
     }
     for d in 0..n_dofs {

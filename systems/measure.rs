@@ -106,6 +106,7 @@ pub fn measure_response(
         dissipated_energy_mj: dissipated,
         external_work_mj: work,
         newton_iterations: eq.iterations,
+        relative_residual: eq.residual,
         wall_time_s: info.start.elapsed().as_secs_f64(),
         stored_energy_mj: stored,
         delamination_energy_mj: delam,

@@ -6,6 +6,16 @@ use bevy_ecs::prelude::*;
 use crate::pipeline::{DamageRound, NewtonIteration};
 use crate::resources::{Case, Dofs, Equilibrium, GlobalSystem, StageTimers};
 
+/// Relative residual of the last Newton iterate, and the largest reaction norm of a converged
+/// state so far (N), the floor of the residual's reference force.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct LastResidual(pub f64, pub f64);
+
+/// Number of attempts accepted by the stall rule (residual between `solver.residual_tolerance`
+/// and `solver.stall_tolerance` after every Newton phase).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct StalledIncrements(pub usize);
+
 /// Set by damage systems when they changed the model (rupture, new cracks): triggers another
 /// equilibrium at the same load.
 #[derive(Resource, Clone, Copy, Debug, Default)]
@@ -63,6 +73,32 @@ pub fn solve_equilibrium(world: &mut World) {
         settings.max_damage_rounds
     ));
     world.insert_resource(eq);
+}
+
+type Trials = (
+    Vec<Vec<crate::cohesive::CohesivePoint>>,
+    Vec<Vec<crate::cohesive::CohesivePoint>>,
+);
+
+/// Copies the cohesive trial states (interfaces, segments) in query order.
+fn save_trials(world: &mut World) -> Trials {
+    let mut qi = world.query::<&crate::components::InterfacePoints>();
+    let a = qi.iter(world).map(|p| p.trial.clone()).collect();
+    let mut qs = world.query::<&crate::components::SegmentPoints>();
+    let b = qs.iter(world).map(|p| p.trial.clone()).collect();
+    (a, b)
+}
+
+/// Restores what [`save_trials`] copied (same entities, same order).
+fn restore_trials(world: &mut World, t: &Trials) {
+    let mut qi = world.query::<&mut crate::components::InterfacePoints>();
+    for (mut p, v) in qi.iter_mut(world).zip(&t.0) {
+        p.trial.copy_from_slice(v);
+    }
+    let mut qs = world.query::<&mut crate::components::SegmentPoints>();
+    for (mut p, v) in qs.iter_mut(world).zip(&t.1) {
+        p.trial.copy_from_slice(v);
+    }
 }
 
 /// Stored plus dissipated energy of every assembled entity (mJ), rupture releases excluded.
@@ -164,12 +200,14 @@ fn newton_with_fallback(
     predictor: bool,
 ) -> Result<(usize, f64), (usize, String)> {
     let u0 = world.resource::<Dofs>().u.clone();
+    let trials0 = save_trials(world);
     let (it1, msg) = match newton(world, s, predictor) {
         Ok(r) => return Ok(r),
         Err(e) => e,
     };
     // Secant phase from the same start, to a relaxed residual (1e-4) or the requested one.
     world.resource_mut::<Dofs>().u.copy_from_slice(&u0);
+    restore_trials(world, &trials0);
     let mut relaxed = s.clone();
     relaxed.max_iterations = 4 * s.max_iterations;
     relaxed.residual_tolerance = s.residual_tolerance.max(1e-4);
@@ -179,17 +217,26 @@ fn newton_with_fallback(
     world.resource_mut::<crate::resources::TangentMode>().secant = false;
     let (it2, rel2) = match r {
         Ok(v) => v,
-        Err((it2, msg2)) => return Err((it1 + it2, format!("{msg}; secant fallback: {msg2}"))),
+        Err((it2, msg2)) => {
+            let last = world.resource::<LastResidual>().0;
+            if last <= s.stall_tolerance.unwrap_or(s.residual_tolerance) {
+                world.resource_mut::<StalledIncrements>().0 += 1;
+                return Ok((it1 + it2, last));
+            }
+            return Err((it1 + it2, format!("{msg}; secant fallback: {msg2}")));
+        }
     };
     if rel2 <= s.residual_tolerance {
         return Ok((it1 + it2, rel2));
     }
     // Close to equilibrium: finish with the consistent tangent, else with the secant.
     let u1 = world.resource::<Dofs>().u.clone();
+    let trials1 = save_trials(world);
     match newton(world, s, false) {
         Ok((it3, rel)) => Ok((it1 + it2 + it3, rel)),
         Err((it3, _)) => {
             world.resource_mut::<Dofs>().u.copy_from_slice(&u1);
+            restore_trials(world, &trials1);
             world.resource_mut::<crate::resources::TangentMode>().secant = true;
             let mut full = s.clone();
             full.max_iterations = 4 * s.max_iterations;
@@ -197,7 +244,17 @@ fn newton_with_fallback(
             world.resource_mut::<crate::resources::TangentMode>().secant = false;
             match r {
                 Ok((it4, rel)) => Ok((it1 + it2 + it3 + it4, rel)),
-                Err((it4, msg4)) => Err((it1 + it2 + it3 + it4, format!("{msg}; secant fallback: {msg4}"))),
+                Err((it4, msg4)) => {
+                    // Stalled just short of the tolerance: accept when the secant iterate's
+                    // residual is below `solver.stall_tolerance`, and record it.
+                    let last = world.resource::<LastResidual>().0;
+                    if last <= s.stall_tolerance.unwrap_or(s.residual_tolerance) {
+                        world.resource_mut::<StalledIncrements>().0 += 1;
+                        Ok((it1 + it2 + it3 + it4, last))
+                    } else {
+                        Err((it1 + it2 + it3 + it4, format!("{msg}; secant fallback: {msg4}")))
+                    }
+                }
             }
         }
     }
@@ -241,7 +298,12 @@ fn newton(
         if !rn.is_finite() {
             return Err((iters, "residual is not finite".into()));
         }
-        let rel = rn / fref.max(1e-12);
+        // Reference force: the current reaction, but not less than a tenth of the largest
+        // converged one (a fully separated specimen carries ~no load, and its residual must
+        // still be judged against the forces the model has carried).
+        let scale = world.resource::<LastResidual>().1;
+        let rel = rn / fref.max(0.1 * scale).max(1e-12);
+        world.resource_mut::<LastResidual>().0 = rel;
         if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
             let mut qi = world.query::<&crate::components::InterfacePoints>();
             let fi: usize = qi
@@ -258,6 +320,8 @@ fn newton(
         }
         let energy_ok = energy0 == 0.0 || last_energy <= s.energy_tolerance * energy0;
         if rel <= s.residual_tolerance && energy_ok {
+            let mut lr = world.resource_mut::<LastResidual>();
+            lr.1 = lr.1.max(fref);
             return Ok((iters, rel));
         }
         if rel > 1e12 {

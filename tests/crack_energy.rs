@@ -16,13 +16,16 @@
 //!   elastic energy released when the crack (initial stiffness K) is inserted at fixed U:
 //!   a relative drop E/(K L) = 3.85e-3, asserted within 10 % at the insertion increment.
 //!
-//! A strip longer than L_c snaps back: `long_strip_snaps_back` (2 mm) checks that the run stops
-//! cleanly with NoConvergence at the peak (DESIGN.md 5: no path following yet).
+//! A strip longer than L_c snaps back: `snap_back_threshold` checks that 0.5 mm (0.94 L_c) still
+//! softens while 0.56 mm (1.05 L_c) and 2 mm stop cleanly with NoConvergence at the peak
+//! (DESIGN.md 5: no path following yet).
 //!
-//! Two #[ignore]d tests record library bugs found here (expected behaviour in their docs):
-//! `crack_next_to_clamped_end` (ghost dofs inherit the Dirichlet condition of their physical node,
-//! which locks a crack in an element whose far side touches a loaded or fixed end) and
-//! `full_separation_ends_with_load_drop` (Newton cannot converge once the reaction is zero).
+//! Two tests guard library bugs found here and since fixed: `crack_next_to_clamped_end` (ghost
+//! dofs used to inherit the Dirichlet condition of their physical node, which locked a crack in an
+//! element whose far side touches a loaded or fixed end; now only where the crack crosses the
+//! constrained edge) and `full_separation_ends_with_load_drop` (Newton could not converge once the
+//! reaction was zero; the residual's reference force now has a floor of 0.1 × the largest
+//! converged reaction).
 
 use std::path::Path;
 
@@ -206,46 +209,69 @@ fn single_crack_strength_and_toughness() {
     assert!((last.dissipated_energy_mj - last.crack_energy_mj).abs() <= 1e-12);
 }
 
-/// L = 2 mm > L_c = 0.533 mm: no equilibrium past the peak at a larger U (snap-back); the run must
-/// stop cleanly (NoConvergence) with the crack inserted and the load still at the peak (1 %).
+/// The stability limit L_c = E(δ3 − δ1)/σ̂n = 0.533 mm (case file) is sharp: a 0.5 mm strip
+/// (0.94 L_c) follows the softening branch down to < 5 % of the peak; 0.56 mm (1.05 L_c) and
+/// 2 mm snap back — no equilibrium past the peak at a larger U — and the run must stop cleanly
+/// (NoConvergence, DESIGN.md 5: no path following yet) with the crack inserted, the last converged
+/// load at the peak (1 %) and no crack energy dissipated (< 1 % of GIc·W·t).
 #[test]
-fn long_strip_snaps_back() {
-    let mut c = base();
-    c.geometry = GeometryConfig::Strip {
-        length: 2.0,
-        width: 0.5,
-    };
-    c.mesh.nx = Some(8);
-    c.cracking.single_crack_at = Some([1.1, 0.1]);
-    c.load.max_displacement = 0.03;
-    c.load.increments = 200;
-    let r = run(&c);
-    assert!(
-        matches!(r.termination, Termination::NoConvergence(_)),
-        "{:?}",
-        r.termination
-    );
-    let rows = &r.rows;
-    // The insertion happened in an attempt that then failed and was cut back (the crack stays),
-    // so the history cannot bracket it; the log's f gives the stress at insertion.
-    let kf = rows.iter().position(|r| r.cracks > 0).expect("a crack forms");
-    let log = r.world.get_resource::<CrackLog>().expect("crack log");
-    let f = log.insertions[0].4;
-    let last = rows.last().unwrap();
-    eprintln!(
-        "2 mm strip: crack inserted in increment {} at σ̂n√f = {:.3} MPa (last uncracked {:.3}); last converged σ = {:.3} MPa at U = {:.5e} mm, crack energy {:.3e} mJ; {:?}; {:.2} s",
-        rows[kf].increment, SN * f.sqrt(), rows[kf - 1].nominal_stress_mpa, last.nominal_stress_mpa, last.applied_displacement_mm, last.crack_energy_mj, r.termination, r.secs
-    );
-    assert!((SN * f.sqrt() / SN - 1.0).abs() <= 0.01);
-    assert!(last.cracks == 1);
-    assert!(
-        (last.nominal_stress_mpa / SN - 1.0).abs() <= 0.01,
-        "stopped at the peak"
-    );
-    assert!(
-        last.crack_energy_mj <= 0.01 * GIC * 0.5 * c.plies[0].thickness,
-        "no softening followed"
-    );
+fn snap_back_threshold() {
+    let base_case = base();
+    let m = base_case.ply_material(0);
+    let l_c = m.e2 * (2.0 * GIC / SN - SN / base_case.cracking.stiffness) / SN;
+    for (len, nx, stable) in [(0.5, 5, true), (0.56, 6, false), (2.0, 8, false)] {
+        let mut c = base();
+        c.geometry = GeometryConfig::Strip {
+            length: len,
+            width: 0.5,
+        };
+        c.mesh.nx = Some(nx);
+        c.cracking.single_crack_at = Some([if len > 1.0 { 1.1 } else { 0.25 }, 0.1]);
+        c.load.max_displacement = 0.015 * len;
+        c.load.increments = (1000.0 * len) as usize;
+        let r = run(&c);
+        let rows = &r.rows;
+        let kf = rows.iter().position(|r| r.cracks > 0).expect("a crack forms");
+        let log = r.world.get_resource::<CrackLog>().expect("crack log");
+        let f = log.insertions[0].4;
+        let peak = rows.iter().map(|r| r.nominal_stress_mpa).fold(0.0, f64::max);
+        let min_after = rows[kf..]
+            .iter()
+            .map(|r| r.nominal_stress_mpa)
+            .fold(f64::INFINITY, f64::min);
+        let last = rows.last().unwrap();
+        eprintln!(
+            "L = {len} mm (L/L_c = {:.3}): crack inserted in increment {} at σ̂n√f = {:.3} MPa; peak {peak:.3}, lowest load after it {min_after:.3} MPa; last σ = {:.3} at U = {:.5e} mm, crack energy {:.3e} mJ; {:?}; {:.2} s",
+            len / l_c,
+            rows[kf].increment,
+            SN * f.sqrt(),
+            last.nominal_stress_mpa,
+            last.applied_displacement_mm,
+            last.crack_energy_mj,
+            r.termination,
+            r.secs
+        );
+        assert!((f.sqrt() - 1.0).abs() <= 0.01, "inserted at σ̂n");
+        assert_eq!(len < l_c, stable);
+        if stable {
+            assert!(min_after <= 0.05 * peak, "softening followed");
+        } else {
+            assert!(
+                matches!(r.termination, Termination::NoConvergence(_)),
+                "{:?}",
+                r.termination
+            );
+            assert!(last.cracks == 1);
+            assert!(
+                (last.nominal_stress_mpa / SN - 1.0).abs() <= 0.01,
+                "stopped at the peak"
+            );
+            assert!(
+                last.crack_energy_mj <= 0.01 * GIC * 0.5 * c.plies[0].thickness,
+                "no softening followed"
+            );
+        }
+    }
 }
 
 /// BUG (systems/crack.rs `finalize`, ~line 547: every ghost dof inherits the Dirichlet condition
@@ -264,7 +290,6 @@ fn long_strip_snaps_back() {
 /// touch it); otherwise leave the ghost free; and add ghosts that do inherit the end displacement to
 /// `load_dofs`.
 #[test]
-#[ignore = "library bug: ghost dofs inherit Dirichlet conditions (systems/crack.rs finalize)"]
 fn crack_next_to_clamped_end() {
     let mut c = base();
     c.cracking.single_crack_at = Some([0.05, 0.1]);
@@ -292,15 +317,18 @@ fn crack_next_to_clamped_end() {
     assert!((ec / (GIC * 0.5 * t) - 1.0).abs() <= 0.02);
 }
 
-/// BUG (systems/solve.rs `newton`, ~line 244: `rel = ‖r‖ / max(F_ref, 1e-12)` with F_ref the
-/// current reaction). Expected: once every crack point has failed the reaction is zero and the
-/// run ends with Termination::LoadDrop (stop_load_fraction = 1e-6). Measured: NoConvergence —
-/// F_ref ≈ 1e-16 N, the round-off residual ≈ 4e-17 N gives rel ≈ 4e-5 > 1e-6, so the fully
-/// separated state can never converge (the last converged increment had σ = 0.035 MPa). Fix: take
-/// the residual reference from a force scale that does not vanish with the reaction (e.g. the
-/// largest reaction so far, or the norm of the element internal forces).
+/// BUG (systems/solve.rs `newton`: `rel = ‖r‖ / max(F_ref, 1e-12)` with F_ref the current
+/// reaction). Expected: once every crack point has failed the reaction is zero and the run ends
+/// with Termination::LoadDrop (stop_load_fraction = 1e-6), crack energy GIc·W·t (1e-3).
+/// Measured (default solver settings): NoConvergence — at full separation F_ref ≈ 1e-16 N and the
+/// round-off residual ≈ 4e-17 N gives rel ≈ 3.6e-5 > 1e-6, so the broken state can never converge
+/// (the last converged increment has σ = 0.035 MPa). With the stall acceptance the working tree
+/// was trying (`solver.stall_tolerance` = 1e-4) this case passed, but only because
+/// 3.6e-17 N / 1e-12 N happens to be below 1e-4: the 0.5 mm strip of `snap_back_threshold`,
+/// run with stop_load_fraction = 1e-6, reaches full separation with rel = 1.5e-4 and would still
+/// fail. Fix: measure the residual against a force scale that does not vanish with the reaction
+/// (the largest reaction so far, or the norm of the element internal forces).
 #[test]
-#[ignore = "library bug: Newton reference force vanishes at full separation (systems/solve.rs)"]
 fn full_separation_ends_with_load_drop() {
     let mut c = base();
     c.load.stop_load_fraction = 1e-6;

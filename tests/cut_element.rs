@@ -151,7 +151,18 @@ fn seg_k(c: &Cut, law: &dyn CohesiveLaw, u: &[f64; 16], committed: &[CohesivePoi
     let mut k = vec![0.0; 256];
     let mut f = vec![0.0; 16];
     crack_segment(
-        u, c.normal, c.tangent, T, &c.seg, law, false, committed, &mut trial, &mut out, &mut k, &mut f,
+        u,
+        c.normal,
+        c.tangent,
+        T,
+        &c.seg,
+        law,
+        Default::default(),
+        committed,
+        &mut trial,
+        &mut out,
+        &mut k,
+        &mut f,
     );
     (DMatrix::from_row_slice(16, 16, &k), f)
 }
@@ -530,7 +541,18 @@ fn crack_segment_tangent_softening_fd() {
     let mut k = vec![0.0; 256];
     let mut f = vec![0.0; 16];
     crack_segment(
-        &u, c.normal, c.tangent, T, &c.seg, &law, false, &committed, &mut trial, &mut out, &mut k, &mut f,
+        &u,
+        c.normal,
+        c.tangent,
+        T,
+        &c.seg,
+        &law,
+        Default::default(),
+        &committed,
+        &mut trial,
+        &mut out,
+        &mut k,
+        &mut f,
     );
     for o in &out {
         let (dn, ds) = (o.separation[0], o.separation[1].abs());

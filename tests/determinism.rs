@@ -74,7 +74,7 @@ fn summary_without_timings(dir: &Path) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     println!("{}: threads = {}", dir.display(), v["threads"]);
     let obj = v.as_object_mut().unwrap();
-    for k in ["wall_time_s", "stage_times_s", "threads"] {
+    for k in ["wall_time_s", "stage_times_s", "threads", "peak_memory_mib"] {
         assert!(obj.remove(k).is_some(), "summary.json has no `{k}`");
     }
     v

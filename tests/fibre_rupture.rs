@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 
 use afem::components::{ElementAverage, FibreRupture, PlyElement};
 use afem::config::CaseConfig;
-use afem::material::{PlyLaw, RUPTURE_RESIDUAL};
+use afem::material::PlyLaw;
 use afem::pipeline::Termination;
 use afem::resources::{History, Measures};
 use afem::run::{run_case, RunOptions};

@@ -1,0 +1,528 @@
+//! Consistency of the A-FEM crack state after a small DNT run (DESIGN.md 3.3 rules, 5.1 split
+//! length; `assets/dnt_baseline.toml` with le = 0.4 mm, 10 increments to U = 0.25 mm, all
+//! mechanisms on: a split from the notch tip and several transverse cracks exist, checked first
+//! with the CrackLog).
+//!
+//! Reference: the rules of DESIGN.md 3.3 as implemented in systems/crack.rs (placement, ghost-node
+//! sets shared along a crack, ties at tip edges, one crack per element and the blocking rule,
+//! interfaces over cut elements on the overlay of the partitions) and the split-length definition
+//! of 5.1. Every check is exact bookkeeping (indices, entity links) except the geometric ones:
+//! points on edges / crack continuity 1e-9 mm, parent points inside [−1, 1]² with 1e-9, quadrature
+//! weights 1e-10 relative, split length 1e-12 mm; energy balance ≤ 1 % on every increment.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use afem::components::*;
+use afem::config::CaseConfig;
+use afem::cut::{jacobian_det, polygon_area};
+use afem::element::shape;
+use afem::resources::{Dofs, History, MeshGeometry, Topology};
+use afem::run::{run_case, RunOptions};
+use afem::systems::crack::CrackLog;
+use afem::systems::measure::crack_measures;
+use bevy_ecs::prelude::*;
+
+fn map(xy: &[[f64; 2]; 4], xi: f64, eta: f64) -> [f64; 2] {
+    let n = shape(xi, eta);
+    let mut p = [0.0; 2];
+    for a in 0..4 {
+        p[0] += n[a] * xy[a][0];
+        p[1] += n[a] * xy[a][1];
+    }
+    p
+}
+
+fn dist_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let e = [b[0] - a[0], b[1] - a[1]];
+    let t = (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / (e[0] * e[0] + e[1] * e[1])).clamp(0.0, 1.0);
+    (p[0] - a[0] - t * e[0]).hypot(p[1] - a[1] - t * e[1])
+}
+
+/// Strictly inside (margin `tol`) a convex polygon of either orientation.
+fn inside(poly: &[[f64; 2]], p: [f64; 2], tol: f64) -> bool {
+    let sgn = polygon_area(poly).signum();
+    let n = poly.len();
+    (0..n).all(|i| {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        sgn * ((b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])) / len > tol
+    })
+}
+
+fn run_dnt() -> (CaseConfig, World, f64) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let mut case = CaseConfig::load(&path).expect("case");
+    case.mesh.element_size = 0.4;
+    case.load.max_displacement = 0.25;
+    case.load.increments = 10;
+    case.output.rerun = false;
+    let t0 = std::time::Instant::now();
+    let out = run_case(
+        &case,
+        &RunOptions {
+            out_dir: None,
+            threads: 1,
+            rerun: false,
+        },
+        |_| {},
+    )
+    .expect("run");
+    let secs = t0.elapsed().as_secs_f64();
+    assert!(out.termination.is_success(), "{:?}", out.termination);
+    (case, out.world, secs)
+}
+
+#[test]
+fn dnt_crack_state_invariants() {
+    let (case, mut w, secs) = run_dnt();
+    let rows = w.resource::<History>().rows.clone();
+    let mesh = w.resource::<MeshGeometry>().clone();
+    let topo = w.resource::<Topology>().clone();
+    let dofs = w.resource::<Dofs>().clone();
+    let log = w.get_resource::<CrackLog>().expect("crack log").clone();
+    let nn = mesh.mesh.nodes.len();
+    let phys = |p: usize, n: usize, c: usize| 2 * (p * nn + n) + c;
+    let quad_xy = |q: usize| mesh.mesh.quads[q].map(|n| mesh.mesh.nodes[n]);
+
+    // What exists (CrackLog): a split in the 0° ply (1) and transverse cracks in the 90° ply (0).
+    let by_ply: BTreeMap<usize, usize> = log.insertions.iter().fold(BTreeMap::new(), |mut m, i| {
+        *m.entry(i.1).or_default() += 1;
+        m
+    });
+    let last = rows.last().unwrap();
+    eprintln!(
+        "DNT le = 0.4 to U = {:.3} mm: σ = {:.2} MPa, {} insertions {by_ply:?} in {} rounds, {} cracks ({} transverse), split {:.3} mm, {:.1} s",
+        last.applied_displacement_mm,
+        last.nominal_stress_mpa,
+        log.insertions.len(),
+        log.rounds,
+        last.cracks,
+        last.transverse_cracks,
+        last.split_length_mm,
+        secs
+    );
+    assert!(
+        by_ply.get(&1).copied().unwrap_or(0) >= 2,
+        "a split of at least two elements"
+    );
+    assert!(last.transverse_cracks >= 2, "some transverse cracks");
+
+    // Gather the state.
+    let cracks: Vec<(Entity, CrackInstance)> = w
+        .query::<(Entity, &CrackInstance)>()
+        .iter(&w)
+        .map(|(e, c)| (e, c.clone()))
+        .collect();
+    let cuts: BTreeMap<Entity, (PlyElement, CutElement, Vec<usize>)> = w
+        .query::<(Entity, &PlyElement, &CutElement, &ElementDofs)>()
+        .iter(&w)
+        .map(|(e, p, c, d)| (e, (p.clone(), c.clone(), d.0.clone())))
+        .collect();
+    let plies: BTreeMap<Entity, (PlyElement, Vec<usize>)> = w
+        .query::<(Entity, &PlyElement, &ElementDofs)>()
+        .iter(&w)
+        .map(|(e, p, d)| (e, (p.clone(), d.0.clone())))
+        .collect();
+    let segs: BTreeMap<Entity, (CohesiveSegment, SegmentPoints, Vec<usize>)> = w
+        .query::<(Entity, &CohesiveSegment, &SegmentPoints, &ElementDofs)>()
+        .iter(&w)
+        .map(|(e, s, p, d)| (e, (s.clone(), p.clone(), d.0.clone())))
+        .collect();
+    let ghost_sets: BTreeMap<Entity, GhostNodeSet> = w
+        .query::<(Entity, &GhostNodeSet)>()
+        .iter(&w)
+        .map(|(e, g)| (e, g.clone()))
+        .collect();
+    let angles: Vec<f64> = topo.plies.iter().map(|&p| w.get::<Ply>(p).unwrap().angle_rad).collect();
+    let angle = |ply: usize| angles[ply];
+
+    // Log ↔ state.
+    assert_eq!(log.insertions.len(), cuts.len());
+    assert_eq!(cuts.len(), segs.len());
+    assert_eq!(cracks.iter().map(|(_, c)| c.quads.len()).sum::<usize>(), cuts.len());
+    for &(_, ply, quad, crack, f) in &log.insertions {
+        let e = topo.ply_elements[ply][quad];
+        assert_eq!(cuts[&e].1.crack, crack);
+        assert!(f >= 1.0);
+    }
+
+    let mut ghost_dofs_seen: BTreeSet<usize> = BTreeSet::new();
+    let mut n_tied = 0usize;
+    let mut cut_quad_of: BTreeMap<(usize, usize), Entity> = BTreeMap::new();
+    for (ce, ci) in &cracks {
+        let d = [angle(ci.ply_index).cos(), angle(ci.ply_index).sin()];
+        assert_eq!(ci.elements.len(), ci.quads.len());
+        assert!(!ci.quads.is_empty());
+        // Elements: cut by this crack, quads and plies consistent.
+        let mut seg_of = Vec::new();
+        for (&e, &q) in ci.elements.iter().zip(&ci.quads) {
+            let (pe, cut, _) = cuts.get(&e).expect("crack element is a CutElement");
+            assert_eq!(cut.crack, *ce);
+            assert_eq!((pe.quad, pe.ply_index), (q, ci.ply_index));
+            assert_eq!(topo.ply_elements[ci.ply_index][q], e);
+            assert!(
+                cut_quad_of.insert((ci.ply_index, q), *ce).is_none(),
+                "one crack per element"
+            );
+            let (s, _, _) = &segs[&cut.segment];
+            assert_eq!((s.element, s.crack, s.ply_index), (e, *ce, ci.ply_index));
+            // Segment along the fibres, from a to b in +d.
+            let l = (s.b[0] - s.a[0]).hypot(s.b[1] - s.a[1]);
+            let along = ((s.b[0] - s.a[0]) * d[0] + (s.b[1] - s.a[1]) * d[1]) / l;
+            assert!(along > 0.99, "segment not along the fibres: cos = {along}");
+            seg_of.push(s.clone());
+        }
+        // Order along the fibre direction; consecutive elements share the crack's edge.
+        for i in 1..ci.quads.len() {
+            let (q0, q1) = (ci.quads[i - 1], ci.quads[i]);
+            let c0 = mesh.mesh.centroid(q0);
+            let c1 = mesh.mesh.centroid(q1);
+            assert!(
+                (c1[0] - c0[0]) * d[0] + (c1[1] - c0[1]) * d[1] > 0.0,
+                "quads out of order along d"
+            );
+            let edge = (0..4)
+                .find(|&k| topo.edge_neighbours[q0][k] == Some(q1))
+                .expect("consecutive quads share an edge");
+            let xy0 = quad_xy(q0);
+            let (b, a) = (seg_of[i - 1].b, seg_of[i].a);
+            assert!(
+                (b[0] - a[0]).hypot(b[1] - a[1]) <= 1e-9,
+                "crack continuous across the shared edge: {b:?} vs {a:?}"
+            );
+            assert!(
+                dist_to_segment(b, xy0[edge], xy0[(edge + 1) % 4]) <= 1e-9,
+                "the crack crosses the shared edge"
+            );
+        }
+        // Tips.
+        let ends = [(0usize, seg_of[0].a), (ci.quads.len() - 1, seg_of[seg_of.len() - 1].b)];
+        for (t, (idx, p)) in ci.tips.iter().zip(ends) {
+            assert_eq!(t.quad, ci.quads[idx]);
+            assert!((t.point[0] - p[0]).hypot(t.point[1] - p[1]) <= 1e-12);
+            let xy = quad_xy(t.quad);
+            assert!(
+                dist_to_segment(t.point, xy[t.edge], xy[(t.edge + 1) % 4]) <= 1e-9,
+                "tip on its edge"
+            );
+            assert_eq!(
+                t.neighbour, topo.edge_neighbours[t.quad][t.edge],
+                "tip neighbour across the exit edge"
+            );
+            if let Some(nq) = t.neighbour {
+                assert!(!ci.quads.contains(&nq));
+            }
+        }
+        // Ghost-node set.
+        let gs = &ghost_sets[&ci.ghosts];
+        assert_eq!(gs.crack, Some(*ce));
+        let nodes: BTreeSet<usize> = ci.quads.iter().flat_map(|&q| mesh.mesh.quads[q]).collect();
+        assert_eq!(
+            gs.nodes.keys().copied().collect::<BTreeSet<_>>(),
+            nodes,
+            "one ghost per node of the cut elements"
+        );
+        let mut tied: BTreeSet<usize> = BTreeSet::new();
+        for t in &ci.tips {
+            if let Some(nq) = t.neighbour {
+                assert!(
+                    !cuts
+                        .values()
+                        .any(|(p, _, _)| p.ply_index == ci.ply_index && p.quad == nq),
+                    "the element across a tip edge is uncut"
+                );
+                let q = mesh.mesh.quads[t.quad];
+                tied.insert(q[t.edge]);
+                tied.insert(q[(t.edge + 1) % 4]);
+            }
+        }
+        for (&n, g) in &gs.nodes {
+            assert!(g.side == 1 || g.side == -1);
+            if tied.contains(&n) {
+                assert!(g.dofs.is_none(), "node {n} on a tip edge must be tied");
+                n_tied += 1;
+            } else {
+                let gd = g
+                    .dofs
+                    .unwrap_or_else(|| panic!("node {n} off the tip edges has no ghost dofs"));
+                for c in 0..2 {
+                    assert!(ghost_dofs_seen.insert(gd[c]), "ghost dof {} used twice", gd[c]);
+                    assert_eq!(dofs.ghost_parent.get(&gd[c]), Some(&phys(ci.ply_index, n, c)));
+                    assert!(gd[c] >= 2 * mesh.n_plies * nn);
+                }
+            }
+        }
+        // Element dofs: own side physical, other side the ghost (or physical where tied); sides match.
+        for (&e, &q) in ci.elements.iter().zip(&ci.quads) {
+            let (_, cut, ed) = &cuts[&e];
+            assert_eq!(ed.len(), 16);
+            for (a, &n) in mesh.mesh.quads[q].iter().enumerate() {
+                let g = gs.nodes[&n];
+                assert_eq!(g.side, cut.side[a], "node {n}: ghost side vs CutElement.side");
+                let own = usize::from(cut.side[a] > 0);
+                for c in 0..2 {
+                    assert_eq!(ed[8 * own + 2 * a + c], phys(ci.ply_index, n, c));
+                    let other = ed[8 * (1 - own) + 2 * a + c];
+                    match g.dofs {
+                        Some(gd) => assert_eq!(other, gd[c]),
+                        None => assert_eq!(other, phys(ci.ply_index, n, c)),
+                    }
+                }
+            }
+            // Segment dofs = element dofs.
+            assert_eq!(&segs[&cut.segment].2, ed);
+            // Sub-domain points: `split` in Ω1, the rest in Ω2; areas.
+            let xy = quad_xy(q);
+            let ip = w.get::<PlyIntegration>(e).unwrap();
+            let area: f64 = ip.points.iter().map(|p| p[2] * jacobian_det(&xy, p[0], p[1])).sum();
+            assert!((area - polygon_area(&xy)).abs() <= 1e-10 * polygon_area(&xy));
+            for (k, p) in ip.points.iter().enumerate() {
+                let x = map(&xy, p[0], p[1]);
+                let dom = usize::from(k >= cut.split);
+                assert!(inside(&cut.poly[dom], x, 1e-12), "ply point {k} outside its sub-domain");
+            }
+        }
+        // Ghost dofs appear in exactly the crack's elements holding the node (opposite ME).
+        for (&n, g) in &gs.nodes {
+            let Some(gd) = g.dofs else { continue };
+            let users: BTreeSet<Entity> = plies
+                .iter()
+                .filter(|(_, (_, d))| d.contains(&gd[0]) || d.contains(&gd[1]))
+                .map(|(e, _)| *e)
+                .collect();
+            let expect: BTreeSet<Entity> = ci
+                .elements
+                .iter()
+                .zip(&ci.quads)
+                .filter(|(_, &q)| mesh.mesh.quads[q].contains(&n))
+                .map(|(e, _)| *e)
+                .collect();
+            assert_eq!(users, expect, "ghost of node {n}");
+            if expect.len() > 1 {
+                assert!(expect.len() <= 4);
+            }
+        }
+    }
+    assert!(
+        n_tied > 0 && !ghost_dofs_seen.is_empty(),
+        "both tied and free ghosts exercised"
+    );
+    assert_eq!(dofs.ghost_parent.len(), ghost_dofs_seen.len(), "no stale ghost dofs");
+    eprintln!(
+        "ghosts: {} free (2 dofs each), {n_tied} tied",
+        ghost_dofs_seen.len() / 2
+    );
+    // Every cut element belongs to one of the cracks.
+    assert_eq!(cut_quad_of.len(), cuts.len());
+
+    // Shared ghosts: consecutive elements of a crack share the ghosts of their common nodes.
+    let shared = cracks
+        .iter()
+        .filter(|(_, c)| c.quads.len() > 1)
+        .map(|(_, c)| {
+            let gs = &ghost_sets[&c.ghosts];
+            (1..c.quads.len())
+                .map(|i| {
+                    let a: BTreeSet<usize> = mesh.mesh.quads[c.quads[i - 1]].into_iter().collect();
+                    mesh.mesh.quads[c.quads[i]]
+                        .iter()
+                        .filter(|n| a.contains(n) && gs.nodes[n].dofs.is_some())
+                        .count()
+                })
+                .sum::<usize>()
+        })
+        .sum::<usize>();
+    assert!(shared > 0, "some ghost is shared by consecutive elements");
+
+    // Blocking rule: no two different cracks of one ply in node-sharing elements.
+    let list: Vec<(&(usize, usize), &Entity)> = cut_quad_of.iter().collect();
+    for (i, (ka, ca)) in list.iter().enumerate() {
+        for (kb, cb) in &list[i + 1..] {
+            if ka.0 == kb.0 && ca != cb {
+                let na: BTreeSet<usize> = mesh.mesh.quads[ka.1].into_iter().collect();
+                assert!(
+                    !mesh.mesh.quads[kb.1].iter().any(|n| na.contains(n)),
+                    "ply {}: quads {} and {} of different cracks share a node",
+                    ka.0,
+                    ka.1,
+                    kb.1
+                );
+            }
+        }
+    }
+
+    // Interfaces: dofs = lower block + upper block; points from the right ME; weights.
+    let mut over_cut = 0;
+    let mut iq = w.query::<(&InterfaceElement, &InterfacePoints, &ElementDofs)>();
+    for (ie, ip, ed) in iq.iter(&w) {
+        let (upper, lower) = (
+            topo.ply_elements[ie.index][ie.quad],
+            topo.ply_elements[ie.index + 1][ie.quad],
+        );
+        let mut expect = plies[&lower].1.clone();
+        assert_eq!(ip.lower_len, expect.len());
+        expect.extend(plies[&upper].1.iter().copied());
+        assert_eq!(ed.0, expect, "interface {} quad {}", ie.index, ie.quad);
+        let xy = quad_xy(ie.quad);
+        let area: f64 = ip.points.iter().map(|p| p.w * jacobian_det(&xy, p.xi, p.eta)).sum();
+        assert!((area - polygon_area(&xy)).abs() <= 1e-10 * polygon_area(&xy));
+        let (cu, cl) = (cuts.get(&upper), cuts.get(&lower));
+        if cu.is_some() || cl.is_some() {
+            over_cut += 1;
+        }
+        for p in &ip.points {
+            let x = map(&xy, p.xi, p.eta);
+            for (me, cut) in [(p.upper_me, cu), (p.lower_me, cl)] {
+                match cut {
+                    None => assert_eq!(me, 0),
+                    Some((_, c, _)) => assert!(
+                        inside(&c.poly[me as usize], x, 1e-12),
+                        "interface point in the wrong sub-domain"
+                    ),
+                }
+            }
+        }
+        assert_eq!(ip.committed.len(), ip.points.len());
+    }
+    let cut_quads: BTreeSet<usize> = cuts.values().map(|(p, _, _)| p.quad).collect();
+    assert_eq!(
+        over_cut,
+        cut_quads.len() * (mesh.n_plies - 1),
+        "interfaces over cut elements"
+    );
+    let both = cut_quads
+        .iter()
+        .filter(|&&q| (0..mesh.n_plies).all(|p| cut_quad_of.contains_key(&(p, q))))
+        .count();
+
+    // Segment points: inside the element, weights sum to the length, committed states finite.
+    for (s, sp, _) in segs.values() {
+        let l = (s.b[0] - s.a[0]).hypot(s.b[1] - s.a[1]);
+        let wsum: f64 = sp.points.iter().map(|p| p[2]).sum();
+        assert!((wsum - l).abs() <= 1e-12 * l.max(1.0));
+        for p in &sp.points {
+            assert!(p[0].abs() <= 1.0 + 1e-9 && p[1].abs() <= 1.0 + 1e-9);
+        }
+        for c in &sp.committed {
+            assert!(c.max_separation.iter().all(|v| v.is_finite() && *v >= 0.0), "{c:?}");
+        }
+    }
+
+    // Energy balance on every increment.
+    let worst = rows.iter().map(|r| r.energy_balance_error).fold(0.0, f64::max);
+    assert!(worst <= 0.01, "energy balance {worst:e}");
+
+    // The split: a Splitting crack in the 0° ply through an element touching the notch-tip node.
+    let tip = mesh.mesh.sets.notch_tip.expect("notch tip");
+    let zero_ply = (0..mesh.n_plies).find(|&p| angle(p).abs() < 1e-9).expect("0° ply");
+    let split: Vec<&(Entity, CrackInstance)> = cracks
+        .iter()
+        .filter(|(_, c)| {
+            c.kind == CrackKind::Splitting
+                && c.ply_index == zero_ply
+                && c.quads.iter().any(|&q| mesh.mesh.quads[q].contains(&tip))
+        })
+        .collect();
+    assert_eq!(split.len(), 1, "one split from the notch tip");
+    let se = split[0].0;
+    let xmax = segs
+        .values()
+        .filter(|(s, _, _)| s.crack == se)
+        .map(|(s, _, _)| s.a[0].max(s.b[0]))
+        .fold(0.0, f64::max);
+    let xmin = segs
+        .values()
+        .filter(|(s, _, _)| s.crack == se)
+        .map(|(s, _, _)| s.a[0].min(s.b[0]))
+        .fold(f64::INFINITY, f64::min);
+    let cm = crack_measures(&mut w);
+    eprintln!(
+        "split: {} elements, x ∈ [{xmin:.4}, {xmax:.4}] mm; split_length_mm = {:.4} (history) / {:.4} (crack_measures); worst energy balance {worst:.3e}; {} interfaces over cut elements ({both} over two cut plies); {shared} shared ghosts",
+        split[0].1.quads.len(),
+        last.split_length_mm,
+        cm.split_length,
+        over_cut
+    );
+    // It starts on the notch surface (tip 0 on a free edge: the flank or x = 0), within one
+    // element of the notch plane; it runs through the element centroids, so it sits h/2 off the
+    // notch-tip node's row.
+    let sc = &split[0].1;
+    let ytip = mesh.mesh.nodes[tip][1];
+    eprintln!(
+        "split tip 0 at ({:.4}, {:.4}) (notch tip at y = {ytip:.4}), tip 1 at ({:.4}, {:.4}) → quad {:?}",
+        sc.tips[0].point[0], sc.tips[0].point[1], sc.tips[1].point[0], sc.tips[1].point[1], sc.tips[1].neighbour
+    );
+    assert!(sc.tips[0].neighbour.is_none(), "split starts on the notch surface");
+    assert!(xmin <= case.mesh.element_size && (xmin - sc.tips[0].point[0]).abs() <= 1e-12);
+    assert!((last.split_length_mm - xmax).abs() <= 1e-12);
+    assert!((cm.split_length - xmax).abs() <= 1e-12);
+    assert!(xmax > 0.5);
+}
+
+/// BUG (systems/crack.rs `finalize`, ~line 547: every ghost dof inherits its physical node's
+/// Dirichlet condition). Expected: a ghost is held only where the sub-domain it serves meets the
+/// held boundary — its node n (side s) has an element neighbour m on the other side (−s) held
+/// in the same component (the boundary edge n–m is cut); otherwise it stays free. Measured in
+/// this run: 0 legitimate and 11 wrong prescribed ghost dofs — a transverse crack in the 90° ply
+/// in the first column next to the symmetry plane x = 0 (quads 410 … 820: the ghosts' u_x of the
+/// x = 0 nodes, which serve the sub-domain on the far side of the crack, are clamped to 0, so that
+/// crack cannot open), and the split's first element in the 0° ply (quad 820: the ghost u_x of the
+/// notch-tip node, which serves the sliver between the split and the notch flank, is clamped,
+/// restraining the split's mode II sliding at its root).
+#[test]
+fn ghosts_inherit_dirichlet_only_on_cut_boundary_edges() {
+    let (_, w, _) = run_dnt();
+    let mesh = w.resource::<MeshGeometry>().clone();
+    let dofs = w.resource::<Dofs>().clone();
+    let nn = mesh.mesh.nodes.len();
+    let phys = |p: usize, n: usize, c: usize| 2 * (p * nn + n) + c;
+    let mut w = w;
+    let cracks: Vec<(Entity, CrackInstance)> = w
+        .query::<(Entity, &CrackInstance)>()
+        .iter(&w)
+        .map(|(e, c)| (e, c.clone()))
+        .collect();
+    let ghost_sets: BTreeMap<Entity, GhostNodeSet> = w
+        .query::<(Entity, &GhostNodeSet)>()
+        .iter(&w)
+        .map(|(e, g)| (e, g.clone()))
+        .collect();
+    // Ghosts inherit a Dirichlet condition only where the sub-domain they serve meets that boundary:
+    // the node n (side s) and a neighbour m of the element on the other side (−s) are both held
+    // in that component, i.e. the boundary edge n–m is cut.
+    let base: BTreeMap<usize, f64> = dofs.base_prescribed.iter().copied().collect();
+    let mut wrong = Vec::new();
+    let mut legit = 0usize;
+    for (_, ci) in &cracks {
+        let gs = &ghost_sets[&ci.ghosts];
+        for &q in &ci.quads {
+            let qn = mesh.mesh.quads[q];
+            for (a, &n) in qn.iter().enumerate() {
+                let Some(gd) = gs.nodes[&n].dofs else { continue };
+                for c in 0..2 {
+                    if dofs.map.free_index[gd[c]] != afem::assembly::NONE {
+                        continue;
+                    }
+                    let side = gs.nodes[&n].side;
+                    let ok = [qn[(a + 1) % 4], qn[(a + 3) % 4]]
+                        .iter()
+                        .any(|&m| gs.nodes[&m].side != side && base.contains_key(&phys(ci.ply_index, m, c)));
+                    if ok {
+                        legit += 1;
+                    } else {
+                        wrong.push((ci.ply_index, q, n, c));
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "prescribed ghost dofs: {legit} on cut Dirichlet edges, {} elsewhere {wrong:?}",
+        wrong.len()
+    );
+    assert!(
+        wrong.is_empty(),
+        "ghosts clamped where their sub-domain does not touch the boundary: {wrong:?}"
+    );
+}
