@@ -208,6 +208,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         world.run_schedule(Increment);
         let eq = world.resource::<Equilibrium>().clone();
         if eq.converged {
+            systems::crack::clear_augmentation_undo(world);
             on_increment(world);
             let h = world.resource::<History>();
             let last = h.rows.last().map(|r| r.nominal_stress_mpa).unwrap_or(0.0);
@@ -219,6 +220,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
         } else {
             systems::damage::rollback_pending_damage(world);
+            systems::crack::rollback_augmentation(world);
             du *= 0.5;
             if du < du_min * (1.0 - 1e-12) {
                 return Termination::NoConvergence(eq.failure.unwrap_or_default());

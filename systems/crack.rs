@@ -20,8 +20,9 @@
 //! * **History**: new integration points take the state of the nearest old point.
 //! * **Interfaces**: points on the overlay of the partitions of the ply elements above and below.
 //!
-//! Cracks once inserted are not removed when a later re-equilibration fails and the load step is
-//! cut back (the crack then carries cohesive tractions at the lower load).
+//! Everything an increment's augmentation changes is recorded ([`AugmentUndo`]); when the
+//! increment is rejected and cut back, [`rollback_augmentation`] restores the state of the last
+//! converged increment, so a rejected attempt leaves no trace.
 
 use bevy_ecs::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
@@ -228,6 +229,19 @@ fn insert_element(
         (p.angle_rad, p.thickness_mm, pe)
     };
     let d = [angle.cos(), angle.sin()];
+    save_globals(world);
+    save_entity(world, elem);
+    for iface in [ply.checked_sub(1), Some(ply)].into_iter().flatten() {
+        if iface + 1 < mesh.n_plies {
+            save_entity(world, topo.interfaces[iface][quad]);
+        }
+    }
+    if let Some((c, _)) = cont {
+        save_entity(world, c);
+        if let Some(g) = world.get::<CrackInstance>(c).map(|ci| ci.ghosts) {
+            save_entity(world, g);
+        }
+    }
     let (start, forced) = match cont {
         Some((c, ti)) => {
             let ci = world.get::<CrackInstance>(c)?;
@@ -269,6 +283,7 @@ fn insert_element(
         }
         None => {
             let ghosts = world.spawn(GhostNodeSet::default()).id();
+            record_spawn(world, ghosts);
             let c = world
                 .spawn(CrackInstance {
                     ply: ply_entity,
@@ -281,6 +296,7 @@ fn insert_element(
                     born_increment: increment,
                 })
                 .id();
+            record_spawn(world, c);
             world.get_mut::<GhostNodeSet>(ghosts)?.crack = Some(c);
             c
         }
@@ -360,6 +376,7 @@ fn insert_element(
             EnergyState::default(),
         ))
         .id();
+    record_spawn(world, segment);
     world.entity_mut(elem).insert((
         CutElement {
             crack,
@@ -494,6 +511,15 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
         }
         let gs = world.get::<GhostNodeSet>(ci.ghosts).expect("ghosts").clone();
         for (&e, &quad) in ci.elements.iter().zip(&ci.quads) {
+            save_entity(world, e);
+            if let Some(seg) = world.get::<CutElement>(e).map(|c| c.segment) {
+                save_entity(world, seg);
+            }
+            for iface in [ci.ply_index.checked_sub(1), Some(ci.ply_index)].into_iter().flatten() {
+                if iface + 1 < mesh.n_plies {
+                    save_entity(world, topo.interfaces[iface][quad]);
+                }
+            }
             let nodes = mesh.mesh.quads[quad];
             let side = world.get::<CutElement>(e).expect("cut").side;
             let mut dofs = Vec::with_capacity(16);
@@ -560,6 +586,10 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
         ghost_of.insert(g, p);
         if inherit {
             dofs.ghost_inherits.insert(g);
+            // A ghost copy of a loaded-end dof carries part of the reaction.
+            if dofs.load_dofs.contains(&p) {
+                dofs.load_dofs.push(g);
+            }
         }
     }
     // Keep inherited conditions of older ghosts too.
@@ -582,4 +612,130 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
     dofs.ghost_parent = ghost_of;
     dofs.map = DofMap::new(n_dofs, &pres);
     dofs.topology += 1;
+}
+
+/// What augmentation changed during the current load increment, so that a rejected attempt can
+/// be undone (cracks inserted in an attempt that is later cut back leave no trace).
+#[derive(Resource, Default)]
+pub struct AugmentUndo {
+    saved: BTreeMap<Entity, Saved>,
+    spawned: Vec<Entity>,
+    dofs: Option<Dofs>,
+    log_len: Option<usize>,
+}
+
+#[derive(Clone)]
+struct Saved {
+    integration: Option<PlyIntegration>,
+    dofs: Option<ElementDofs>,
+    local: Option<LocalSystem>,
+    interface: Option<InterfacePoints>,
+    crack: Option<CrackInstance>,
+    ghosts: Option<GhostNodeSet>,
+    cut: Option<CutElement>,
+}
+
+fn undo_mut(world: &mut World) -> Mut<'_, AugmentUndo> {
+    if world.get_resource::<AugmentUndo>().is_none() {
+        world.insert_resource(AugmentUndo::default());
+    }
+    world.resource_mut::<AugmentUndo>()
+}
+
+/// Saves an entity's augmentable components (first call per increment only).
+fn save_entity(world: &mut World, e: Entity) {
+    if undo_mut(world).saved.contains_key(&e) {
+        return;
+    }
+    let s = Saved {
+        integration: world.get::<PlyIntegration>(e).cloned(),
+        dofs: world.get::<ElementDofs>(e).cloned(),
+        local: world.get::<LocalSystem>(e).cloned(),
+        interface: world.get::<InterfacePoints>(e).cloned(),
+        crack: world.get::<CrackInstance>(e).cloned(),
+        ghosts: world.get::<GhostNodeSet>(e).cloned(),
+        cut: world.get::<CutElement>(e).cloned(),
+    };
+    undo_mut(world).saved.insert(e, s);
+}
+
+/// Records an entity spawned by augmentation.
+fn record_spawn(world: &mut World, e: Entity) {
+    undo_mut(world).spawned.push(e);
+}
+
+/// Saves the dof map and vectors and the insertion log length (first call per increment only).
+fn save_globals(world: &mut World) {
+    if undo_mut(world).dofs.is_some() {
+        return;
+    }
+    let d = world.resource::<Dofs>().clone();
+    let n = world
+        .get_resource::<CrackLog>()
+        .map(|l| l.insertions.len())
+        .unwrap_or(0);
+    let mut u = undo_mut(world);
+    u.dofs = Some(d);
+    u.log_len = Some(n);
+}
+
+/// Forgets the undo record (called when an increment is committed).
+pub fn clear_augmentation_undo(world: &mut World) {
+    if let Some(mut u) = world.get_resource_mut::<AugmentUndo>() {
+        *u = AugmentUndo::default();
+    }
+}
+
+/// Undoes every augmentation of the current (rejected) increment: despawns the new cracks,
+/// ghost sets and segments, restores the cut elements, interfaces and continued cracks, and the
+/// dof map (with a new topology number, so the pattern and symbolic analysis are rebuilt).
+pub fn rollback_augmentation(world: &mut World) {
+    let Some(undo) = world.remove_resource::<AugmentUndo>() else {
+        return;
+    };
+    for e in undo.spawned.iter().rev() {
+        world.despawn(*e);
+    }
+    for (e, s) in undo.saved {
+        let Ok(mut em) = world.get_entity_mut(e) else {
+            continue;
+        };
+        if let Some(x) = s.integration {
+            em.insert(x);
+        }
+        if let Some(x) = s.dofs {
+            em.insert(x);
+        }
+        if let Some(x) = s.local {
+            em.insert(x);
+        }
+        if let Some(x) = s.interface {
+            em.insert(x);
+        }
+        if let Some(x) = s.crack {
+            em.insert(x);
+        }
+        if let Some(x) = s.ghosts {
+            em.insert(x);
+        }
+        match s.cut {
+            Some(x) => {
+                em.insert(x);
+            }
+            None => {
+                em.remove::<CutElement>();
+            }
+        }
+    }
+    if let Some(d) = undo.dofs {
+        let topology = world.resource::<Dofs>().topology;
+        world.insert_resource(Dofs {
+            topology: topology + 1,
+            ..d
+        });
+    }
+    if let (Some(n), Some(mut log)) = (undo.log_len, world.get_resource_mut::<CrackLog>()) {
+        log.insertions.truncate(n);
+    }
+    world.insert_resource(AugmentUndo::default());
 }

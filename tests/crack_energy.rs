@@ -274,60 +274,52 @@ fn snap_back_threshold() {
     }
 }
 
-/// BUG (systems/crack.rs `finalize`, ~line 547: every ghost dof inherits the Dirichlet condition
-/// of its physical node). Expected: a crack in the element next to the clamped end x = 0 (centroid
-/// x = 0.05 mm) behaves like the interior one — peak ≤ 1.01 σ̂n, load below 0.5 % of the peak
-/// before U = δ3 + 2e-4 mm, crack energy GIc·W·t (2 %). Measured: the ghosts of the x = 0 nodes,
-/// which carry the displacement field of the *right-hand* part Ω1 (which does not touch x = 0),
-/// are clamped to u_x = 0, so Ω1 cannot translate and the crack cannot open: the strip keeps
-/// loading (σ = 205.7 MPa = 171 % of σ̂n at U_max = 6e-3 mm, crack energy 15.6 % of GIc·W·t,
-/// the load never falls). The same lock happens next to the loaded end (crack at x = 0.35: the
-/// ghosts get u_x = U; crack energy again 15.5 %), and there the nominal stress is also wrong
-/// because `Dofs::load_dofs` does not include the ghost dofs that inherited the load, so their
-/// reactions are missing from F (σ reads 101 MPa at U_max while the strip is locked). Fix: a ghost
-/// should inherit its node's condition only where the sub-domain it serves meets the Dirichlet
-/// boundary, i.e. only when the element edge on the boundary is cut by the crack (both sides
-/// touch it); otherwise leave the ghost free; and add ghosts that do inherit the end displacement to
-/// `load_dofs`.
+/// Regression (bug found by this file, fixed in 7397f53, systems/crack.rs `finalize`): a crack
+/// in the element next to the clamped end x = 0 (centroid x = 0.05 mm) or next to the loaded end
+/// (x = 0.35 mm) behaves like the interior one — peak ≤ 1.01 σ̂n, load below 0.5 % of the peak
+/// before U = δ3 + 2e-4 mm, crack energy GIc·W·t (2 %). Before the fix every ghost dof inherited
+/// its physical node's Dirichlet condition: the ghosts of the x = 0 nodes, which carry the field of
+/// the sub-domain on the far side of the crack (it does not touch x = 0), were clamped to
+/// u_x = 0, so the crack could not open — the strip kept loading to σ = 205.7 MPa = 171 % of σ̂n
+/// at U_max = 6e-3 mm with 15.6 % of GIc·W·t dissipated; next to the loaded end the ghosts got
+/// u_x = U (same lock, 15.5 %) and the reported stress missed their reactions.
 #[test]
-fn crack_next_to_clamped_end() {
-    let mut c = base();
-    c.cracking.single_crack_at = Some([0.05, 0.1]);
-    let r = run(&c);
-    let rows = &r.rows;
-    let peak = rows.iter().map(|r| r.nominal_stress_mpa).fold(0.0, f64::max);
-    let t = c.plies[0].thickness;
-    let d3 = 2.0 * GIC / SN;
-    let open = rows
-        .iter()
-        .find(|r| r.cracks > 0 && r.nominal_stress_mpa <= 0.005 * peak)
-        .map(|r| (r.applied_displacement_mm, r.crack_energy_mj));
-    let last = rows.last().unwrap();
-    eprintln!(
-        "crack next to x = 0: peak {peak:.3} MPa, fully open at {open:?}, {:?}; last: U = {:.4e} σ = {:.3} crack energy {:.4e} mJ ({:.2} % of GIc·W·t)",
-        r.termination,
-        last.applied_displacement_mm,
-        last.nominal_stress_mpa,
-        last.crack_energy_mj,
-        100.0 * last.crack_energy_mj / (GIC * 0.5 * t)
-    );
-    assert!(peak <= 1.01 * SN, "peak {peak} MPa: the crack cannot open");
-    let (u, ec) = open.expect("the load falls to ~0");
-    assert!(u <= d3 + 2e-4);
-    assert!((ec / (GIC * 0.5 * t) - 1.0).abs() <= 0.02);
+fn crack_next_to_clamped_or_loaded_end() {
+    for x in [0.05, 0.35] {
+        let mut c = base();
+        c.cracking.single_crack_at = Some([x, 0.1]);
+        let r = run(&c);
+        let rows = &r.rows;
+        let peak = rows.iter().map(|r| r.nominal_stress_mpa).fold(0.0, f64::max);
+        let t = c.plies[0].thickness;
+        let d3 = 2.0 * GIC / SN;
+        let open = rows
+            .iter()
+            .find(|r| r.cracks > 0 && r.nominal_stress_mpa <= 0.005 * peak)
+            .map(|r| (r.applied_displacement_mm, r.crack_energy_mj));
+        eprintln!(
+            "crack at x = {x}: peak {peak:.3} MPa, open at (U, crack energy) = {open:?}, {:?}",
+            r.termination
+        );
+        let segs: Vec<CohesiveSegment> = {
+            let mut w = r.world;
+            let v = w.query::<&CohesiveSegment>().iter(&w).cloned().collect();
+            v
+        };
+        assert!(segs.iter().all(|s| (s.a[0] - x).abs() <= 1e-9), "crack at x = {x}");
+        assert!(peak <= 1.01 * SN, "peak {peak} MPa: the crack cannot open");
+        let (u, ec) = open.expect("the load falls to ~0");
+        assert!(u <= d3 + 2e-4);
+        assert!((ec / (GIC * 0.5 * t) - 1.0).abs() <= 0.02);
+    }
 }
 
-/// BUG (systems/solve.rs `newton`: `rel = ‖r‖ / max(F_ref, 1e-12)` with F_ref the current
-/// reaction). Expected: once every crack point has failed the reaction is zero and the run ends
-/// with Termination::LoadDrop (stop_load_fraction = 1e-6), crack energy GIc·W·t (1e-3).
-/// Measured (default solver settings): NoConvergence — at full separation F_ref ≈ 1e-16 N and the
-/// round-off residual ≈ 4e-17 N gives rel ≈ 3.6e-5 > 1e-6, so the broken state can never converge
-/// (the last converged increment has σ = 0.035 MPa). With the stall acceptance the working tree
-/// was trying (`solver.stall_tolerance` = 1e-4) this case passed, but only because
-/// 3.6e-17 N / 1e-12 N happens to be below 1e-4: the 0.5 mm strip of `snap_back_threshold`,
-/// run with stop_load_fraction = 1e-6, reaches full separation with rel = 1.5e-4 and would still
-/// fail. Fix: measure the residual against a force scale that does not vanish with the reaction
-/// (the largest reaction so far, or the norm of the element internal forces).
+/// Regression (bug found by this file, fixed in 7397f53 by a floor on the residual's reference
+/// force): once every crack point has failed the reaction is zero and the run must end with
+/// Termination::LoadDrop (stop_load_fraction = 1e-6), crack energy GIc·W·t (1e-3). Before the fix
+/// systems/solve.rs measured `rel = ‖r‖ / max(F_ref, 1e-12)` with F_ref the current reaction: at
+/// full separation F_ref ≈ 1e-16 N and the round-off residual ≈ 3.6e-17 N gave rel ≈ 3.6e-5 >
+/// 1e-6, so the broken state never converged (NoConvergence; last converged σ = 0.035 MPa).
 #[test]
 fn full_separation_ends_with_load_drop() {
     let mut c = base();

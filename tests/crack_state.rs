@@ -9,6 +9,11 @@
 //! of 5.1. Every check is exact bookkeeping (indices, entity links) except the geometric ones:
 //! points on edges / crack continuity 1e-9 mm, parent points inside [−1, 1]² with 1e-9, quadrature
 //! weights 1e-10 relative, split length 1e-12 mm; energy balance ≤ 1 % on every increment.
+//!
+//! Also: `ghosts_inherit_dirichlet_only_on_cut_boundary_edges` (same run; regression for a bug this
+//! file found, fixed in 7397f53) and the #[ignore]d `reaction_includes_ghosts_on_the_loaded_end`
+//! (a 45° strip whose crack crosses the loaded end: the reaction misses the ghosts' share; open
+//! library bug, numbers in its doc; tolerance 1e-9 on F, 1e-6 on equilibrium in x).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -460,16 +465,16 @@ fn dnt_crack_state_invariants() {
     assert!(xmax > 0.5);
 }
 
-/// BUG (systems/crack.rs `finalize`, ~line 547: every ghost dof inherits its physical node's
-/// Dirichlet condition). Expected: a ghost is held only where the sub-domain it serves meets the
-/// held boundary — its node n (side s) has an element neighbour m on the other side (−s) held
-/// in the same component (the boundary edge n–m is cut); otherwise it stays free. Measured in
-/// this run: 0 legitimate and 11 wrong prescribed ghost dofs — a transverse crack in the 90° ply
-/// in the first column next to the symmetry plane x = 0 (quads 410 … 820: the ghosts' u_x of the
-/// x = 0 nodes, which serve the sub-domain on the far side of the crack, are clamped to 0, so that
-/// crack cannot open), and the split's first element in the 0° ply (quad 820: the ghost u_x of the
-/// notch-tip node, which serves the sliver between the split and the notch flank, is clamped,
-/// restraining the split's mode II sliding at its root).
+/// Regression (bug found by this test, fixed in 7397f53, systems/crack.rs `finalize`): a ghost
+/// is held only where the sub-domain it serves meets the held boundary — its node n (side s) has
+/// an element neighbour m on the other side (−s) held in the same component (the boundary edge
+/// n–m is cut); otherwise it stays free. Before the fix every ghost inherited its node's condition;
+/// this run then had 0 legitimate and 11 wrong prescribed ghost dofs: a transverse crack in the
+/// 90° ply in the first column next to the symmetry plane x = 0 (quads 410 … 820: the ghosts' u_x
+/// of the x = 0 nodes, serving the sub-domain on the far side of the crack, clamped to 0, so that
+/// crack could not open) and the split's first element in the 0° ply (quad 820: the ghost u_x of
+/// the notch-tip node, serving the part between the split and the notch flank, clamped, which
+/// restrained the split's mode II sliding at its root).
 #[test]
 fn ghosts_inherit_dirichlet_only_on_cut_boundary_edges() {
     let (_, w, _) = run_dnt();
@@ -525,4 +530,122 @@ fn ghosts_inherit_dirichlet_only_on_cut_boundary_edges() {
         wrong.is_empty(),
         "ghosts clamped where their sub-domain does not touch the boundary: {wrong:?}"
     );
+    // Conversely, every ghost on a cut held edge is held (legitimate inheritance is not lost).
+    for (_, ci) in &cracks {
+        let gs = &ghost_sets[&ci.ghosts];
+        for &q in &ci.quads {
+            let qn = mesh.mesh.quads[q];
+            for (a, &n) in qn.iter().enumerate() {
+                let Some(gd) = gs.nodes[&n].dofs else { continue };
+                for c in 0..2 {
+                    let cut_held = [qn[(a + 1) % 4], qn[(a + 3) % 4]].iter().any(|&m| {
+                        gs.nodes[&m].side != gs.nodes[&n].side
+                            && base.contains_key(&phys(ci.ply_index, m, c))
+                            && base.contains_key(&phys(ci.ply_index, n, c))
+                    });
+                    if cut_held {
+                        assert_eq!(
+                            dofs.map.free_index[gd[c]],
+                            afem::assembly::NONE,
+                            "ghost on a cut held edge is held"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// BUG (systems/crack.rs `finalize` + systems/measure.rs `measure_response`: the reaction F is
+/// summed over `Dofs::load_dofs`, the physical loaded dofs fixed at start-up; ghost dofs that
+/// inherit the end displacement — a crack crossing the loaded edge — are never added). Expected:
+/// F equals the sum of the internal forces over every dof held at the end displacement, physical
+/// and ghost (1e-9), and balances the reactions of the held x = 0 face (global equilibrium in x,
+/// 1e-6 of F). Case: one 45° ply strip 2 × 1 mm, le = 0.1 mm, u_y = 0 on y = 0, no other
+/// mechanism, crack confined to the element at (1.75, 0.5) so that the off-axis crack reaches the
+/// loaded end x = 2. Measured (first cracked increment, U = 0.02 mm): 13 dofs held at U but 11 load
+/// dofs; F = 15.784 N against 16.892 N on all of them (−6.6 %), and the x = 0 face balances the
+/// 16.892 N exactly — the nominal stress is low by 6.6 % (−15.5 % at U = 0.0287 mm with a finer
+/// step sequence).
+/// Fix: when a ghost inherits a load-axis condition of a loaded-end node, push it to `load_dofs`.
+#[test]
+fn reaction_includes_ghosts_on_the_loaded_end() {
+    let text = r#"
+name = "off_axis_crack_at_loaded_end"
+material_files = ["../materials/e_glass_913.toml"]
+[geometry]
+kind = "strip"
+length = 2.0
+width = 1.0
+[mesh]
+element_size = 0.1
+[[plies]]
+angle_deg = 45.0
+thickness = 0.127
+material = "e_glass_913"
+[cracking]
+single_crack_at = [1.75, 0.5]
+[boundary]
+y_symmetry = true
+[mechanisms]
+delamination = false
+intra_ply_cracking = true
+shear_nonlinearity = false
+fibre_rupture = false
+[load]
+max_displacement = 0.03
+increments = 150
+[output]
+rerun = false
+"#;
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/off_axis_crack_at_loaded_end.toml");
+    let case = CaseConfig::from_toml_str(text, &p).expect("case");
+    let mut seen = Vec::new();
+    let out = run_case(
+        &case,
+        &RunOptions {
+            out_dir: None,
+            threads: 1,
+            rerun: false,
+        },
+        |w| {
+            let m = w.resource::<afem::resources::Measures>();
+            if m.cracks == 0 {
+                return;
+            }
+            let dofs = w.resource::<Dofs>();
+            let sys = w.resource::<afem::resources::GlobalSystem>();
+            let held_at_u: Vec<usize> = dofs.map.prescribed.iter().filter(|p| p.1 == 1.0).map(|p| p.0).collect();
+            let f_all: f64 = held_at_u.iter().map(|&d| sys.force[d]).sum();
+            // x components (even dofs) held at 0: the x = 0 face, physical and ghost.
+            let f_x0: f64 = dofs
+                .map
+                .prescribed
+                .iter()
+                .filter(|p| p.1 == 0.0 && p.0 % 2 == 0)
+                .map(|p| sys.force[p.0])
+                .sum();
+            seen.push((
+                m.increment,
+                m.reaction_force_n,
+                f_all,
+                f_x0,
+                held_at_u.len(),
+                dofs.load_dofs.len(),
+            ));
+        },
+    )
+    .expect("run");
+    let mut w = out.world;
+    let reaches_end = w
+        .query::<&CohesiveSegment>()
+        .iter(&w)
+        .any(|s| (s.a[0].max(s.b[0]) - 2.0).abs() <= 1e-9);
+    assert!(reaches_end, "the crack crosses the loaded end");
+    assert!(!seen.is_empty(), "a crack forms");
+    for &(inc, f, f_all, f_x0, n_held, n_load) in &seen {
+        eprintln!("increment {inc}: F = {f:.5} N, Σ over the {n_held} dofs held at U = {f_all:.5} N ({n_load} load dofs), x = 0 face {f_x0:.5} N");
+        assert!((f - f_all).abs() <= 1e-9 * f_all.abs(), "F misses ghost reactions");
+        assert!((f + f_x0).abs() <= 1e-6 * f.abs(), "equilibrium in x");
+    }
 }
