@@ -11,9 +11,10 @@
 //! weights 1e-10 relative, split length 1e-12 mm; energy balance ≤ 1 % on every increment.
 //!
 //! Also: `ghosts_inherit_dirichlet_only_on_cut_boundary_edges` (same run; regression for a bug this
-//! file found, fixed in 7397f53) and the #[ignore]d `reaction_includes_ghosts_on_the_loaded_end`
-//! (a 45° strip whose crack crosses the loaded end: the reaction misses the ghosts' share; open
-//! library bug, numbers in its doc; tolerance 1e-9 on F, 1e-6 on equilibrium in x).
+//! file found, fixed in 7397f53) and `reaction_includes_ghosts_on_the_loaded_end` (a 45° strip
+//! whose crack crosses the loaded end: the reaction must include the ghosts' share, a bug found
+//! here and fixed in 7695145; tolerance 1e-9 on F, 1e-6 on equilibrium in x).
+#![allow(clippy::needless_range_loop)] // loops over the two components of parallel dof arrays
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -556,18 +557,15 @@ fn ghosts_inherit_dirichlet_only_on_cut_boundary_edges() {
     }
 }
 
-/// BUG (systems/crack.rs `finalize` + systems/measure.rs `measure_response`: the reaction F is
-/// summed over `Dofs::load_dofs`, the physical loaded dofs fixed at start-up; ghost dofs that
-/// inherit the end displacement — a crack crossing the loaded edge — are never added). Expected:
-/// F equals the sum of the internal forces over every dof held at the end displacement, physical
-/// and ghost (1e-9), and balances the reactions of the held x = 0 face (global equilibrium in x,
-/// 1e-6 of F). Case: one 45° ply strip 2 × 1 mm, le = 0.1 mm, u_y = 0 on y = 0, no other
-/// mechanism, crack confined to the element at (1.75, 0.5) so that the off-axis crack reaches the
-/// loaded end x = 2. Measured (first cracked increment, U = 0.02 mm): 13 dofs held at U but 11 load
-/// dofs; F = 15.784 N against 16.892 N on all of them (−6.6 %), and the x = 0 face balances the
-/// 16.892 N exactly — the nominal stress is low by 6.6 % (−15.5 % at U = 0.0287 mm with a finer
-/// step sequence).
-/// Fix: when a ghost inherits a load-axis condition of a loaded-end node, push it to `load_dofs`.
+/// Regression (bug found by this test, fixed in 7695145): ghost dofs that inherit the end
+/// displacement — a crack crossing the loaded edge — must enter the reaction F. F equals the sum
+/// of the internal forces over every dof held at the end displacement, physical and ghost (1e-9),
+/// and balances the reactions of the held x = 0 face (global equilibrium in x, 1e-6 of F). Case:
+/// one 45° ply strip 2 × 1 mm, le = 0.1 mm, u_y = 0 on y = 0, no other mechanism, crack confined
+/// to the element at (1.75, 0.5) so that the off-axis crack reaches the loaded end x = 2. Before
+/// the fix F was summed over the start-up `Dofs::load_dofs` only: 13 dofs held at U but 11 load
+/// dofs, F = 15.784 N against 16.892 N in the first cracked increment (U = 0.02 mm, −6.6 %;
+/// −15.5 % at U = 0.0287 mm), while the x = 0 face balanced the 16.892 N exactly.
 #[test]
 fn reaction_includes_ghosts_on_the_loaded_end() {
     let text = r#"
@@ -643,8 +641,10 @@ rerun = false
         .any(|s| (s.a[0].max(s.b[0]) - 2.0).abs() <= 1e-9);
     assert!(reaches_end, "the crack crosses the loaded end");
     assert!(!seen.is_empty(), "a crack forms");
-    for &(inc, f, f_all, f_x0, n_held, n_load) in &seen {
-        eprintln!("increment {inc}: F = {f:.5} N, Σ over the {n_held} dofs held at U = {f_all:.5} N ({n_load} load dofs), x = 0 face {f_x0:.5} N");
+    for (i, &(inc, f, f_all, f_x0, n_held, n_load)) in seen.iter().enumerate() {
+        if i == 0 || i + 1 == seen.len() {
+            eprintln!("increment {inc}: F = {f:.5} N, Σ over the {n_held} dofs held at U = {f_all:.5} N ({n_load} load dofs), x = 0 face {f_x0:.5} N");
+        }
         assert!((f - f_all).abs() <= 1e-9 * f_all.abs(), "F misses ghost reactions");
         assert!((f + f_x0).abs() <= 1e-6 * f.abs(), "equilibrium in x");
     }

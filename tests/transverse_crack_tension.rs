@@ -11,8 +11,11 @@
 //!   laminate stress at which the largest initiation index reaches 1 is σ_{k−1}/√f_max,{k−1}
 //!   (k = first cracked increment); it must lie in the bracket [σ_{k−1}, σ at the insertion]
 //!   (the latter from the CrackLog's f of the first insertion). Also: σ90/σ = 0.507 at the strip
-//!   centre before cracking (1 %). Asserted for le = 0.1 mm (10 × 1 mm strip) and le = 0.05 mm
-//!   (3 × 1 mm strip, same strain steps — the full 10 mm strip takes ≈ 230 s at 0.05 mm).
+//!   centre before cracking (1 %). Asserted for le = 0.1 mm (10 × 1 mm strip, ΔU ≈ 0.002 mm,
+//!   stopped at U = 0.0785 mm, the first increment past the first crack) and le = 0.05 mm (2 × 1 mm
+//!   strip, same strain steps — the full 10 mm strip takes ≈ 230 s at 0.05 mm). The extrapolated
+//!   value does not depend on the step: 233.185 MPa both with the 2 % step of the default test and
+//!   within the 0.5 % cut-back steps of the full case.
 //! * After the first crack (reported, printed per increment): crack count against stress, cracks
 //!   spanning the width, the spacing between the crack crossings of each element row (positions from
 //!   the CohesiveSegment x coordinates), fibre lines holding two crack instances, and the crack
@@ -22,17 +25,18 @@
 //!
 //! Measured first-crack stress: 233.19 MPa for le = 0.1 (−1.40 % of 236.5; first crack in the
 //! edge row y < le), 232.75 MPa for le = 0.05 (−1.59 %); σ90/σ at the centre 0.5093. Run times
-//! ≈ 25 s and ≈ 35 s in release (two at a time on two cores: up to 45 s).
+//! in release ≈ 18 s (le = 0.1) and 19–33 s (le = 0.05) on a shared two-core machine; the
+//! #[ignore]d studies run the unmodified case (le = 0.1, 10 mm, to U_max = 0.12 mm: ≈ 60 s).
 //!
 //! Measured after the first crack (both meshes; numbers in the docs of the #[ignore]d tests):
-//! the spacing COLLAPSES TO THE MESH LIMIT 2·le at the first-crack load instead of the shear-lag
-//! length. Reason, from the model's own shear lag (λ² = K(1/(E_a t_a) + 1/(E_b t_b)), 1/λ = 0.159 mm):
+//! the spacing COLLAPSES TO THE MESH LIMIT 2·le within one increment (≈ 0.5 % of load) of the
+//! first crack, instead of the shear-lag length. Reason, from the model's own shear lag (λ² = K(1/(E_a t_a) + 1/(E_b t_b)), 1/λ = 0.159 mm):
 //! a traction-free crack at σ90 = σ̂n would release G = σ90²(E_a t_a + E_b t_b)/(λ E_a E_b t_b)
 //! = 0.19 N/mm < GIc = 0.25 N/mm, so a crack inserted at σ̂n cannot open: it stays bridged with
 //! tractions close to σ̂n, the 90° stress next to it does not drop, and the next unblocked element
 //! two columns away qualifies at once. Open (traction-free) cracks, whose spacing the shear-lag
 //! recovery would set, need σ90 = σ̂n √(GIc/G(σ̂n)) ≈ 136 MPa, i.e. σ ≈ 268 MPa — and the run
-//! stops (NoConvergence) at ≈ 236 MPa, before that. Separately, a fibre line often holds two
+//! stops (NoConvergence) at ≈ 237 MPa, before that. Separately, a fibre line often holds two
 //! crack instances (one from each free edge) that the blocking rule keeps from joining.
 
 use std::collections::BTreeMap;
@@ -234,14 +238,21 @@ fn run_study(h: f64, length: f64, u_max: f64, increments: usize) -> Study {
 
 fn coarse() -> &'static Study {
     static S: OnceLock<Study> = OnceLock::new();
-    // The case's own steps (ΔU = 0.002 mm), stopped at U = 0.080 mm, where the full run stalls.
-    S.get_or_init(|| run_study(0.1, 10.0, 0.080, 40))
+    // Nearly the case's own steps (ΔU = 0.00201 mm against 0.002), ending at U = 0.0785 mm, the
+    // first increment past the first-crack displacement (≈ 0.0782 mm): keeps the run short.
+    S.get_or_init(|| run_study(0.1, 10.0, 0.0785, 39))
+}
+
+fn full() -> &'static Study {
+    static S: OnceLock<Study> = OnceLock::new();
+    // The unmodified case (ΔU = 0.002 mm to U_max = 0.12 mm), for the #[ignore]d studies.
+    S.get_or_init(|| run_study(0.1, 10.0, 0.12, 60))
 }
 
 fn fine() -> &'static Study {
     static S: OnceLock<Study> = OnceLock::new();
-    // 3 mm strip, the same strain per step (ΔU = 0.0006 mm), to the same strain 0.8 %.
-    S.get_or_init(|| run_study(0.05, 3.0, 0.024, 40))
+    // 2 mm strip, the same strain per step (ΔU = 0.0004 mm), to the same strain 0.8 %.
+    S.get_or_init(|| run_study(0.05, 2.0, 0.016, 40))
 }
 
 fn report(s: &Study) {
@@ -354,20 +365,25 @@ fn first_crack_stress_le_0p05() {
 /// KNOWN MISS (physics/design, see the header). Expected by DESIGN.md 7.8 and the case file:
 /// spacing set by the shear-lag stress recovery — at the first-crack load (σ90 within a few % of
 /// σ̂n) a new crack needs σ∞(1 − e^(−λx)) ≥ σ̂n, i.e. x ≳ 3/λ = 0.48 mm, and the spacing
-/// should not depend on le. Measured: the smallest row spacing is the mesh limit 2·le from the
-/// first cracked increment on.
-/// * le = 0.1 mm (10 mm strip): first cracked increment (σ = 232.8 MPa) 39 cracks (29 through
-///   the width), one increment later (233.4 MPa) 57; min/median row spacing 0.20/0.30 mm, then
-///   0.20/0.20 mm from 234.7 MPa; at U = 0.080 mm (236.4 MPa) the row spacings are
-///   {2 le: 244, 3 le: 149, 4 le: 12, 5 le: 1}.
-/// * le = 0.05 mm (3 mm strip): 41 cracks at 232.9 MPa, 44 at 235.5 MPa; min/median 0.10/0.10 mm;
-///   {2 le: 411, 3 le: 97, 4 le: 13, 5 le: 3}.
-/// The cracks stay bridged: mean normal traction 117–118 MPa (0.98 σ̂n), no failed point,
+/// should not depend on le. Measured (working tree after 7397f53, with augmentation rolled back
+/// on cut-backs): the smallest row spacing reaches the mesh limit 2·le within one increment of
+/// the first crack and stays there.
+/// * le = 0.1 mm (10 mm strip): first cracked increment (σ = 233.8 MPa) 34 cracks, none through
+///   the width, min/median row spacing 0.40/0.60 mm (already below 3/λ); next increment
+///   (234.9 MPa) 68 cracks, 0.20/0.30 mm; from 236.1 MPa 78 cracks, 0.20/0.20 mm; at U = 0.080 mm
+///   (237.2 MPa) the row spacings are {2 le: 198, 3 le: 140, 4 le: 11, 5 le: 7, 6 le: 9, 7 le: 3,
+///   8 le: 1, 9 le: 1}. (At 05ae3ae, without the rollback: 39 cracks at 232.8 MPa, 0.20 mm at
+///   once, 57 cracks at 233.4 MPa.)
+/// * le = 0.05 mm (2 mm strip): first cracked increment (234.8 MPa) 29 cracks, min/median
+///   0.10/0.15 mm; 30 cracks at 236.3 MPa, where the run stops (NoConvergence at U = 0.01593 mm);
+///   {2 le: 148, 3 le: 126, 4 le: 13, 5 le: 8, 6 le: 1, 8 le: 1}.
+///
+/// The cracks stay bridged: mean normal traction 110–117 MPa (0.91–0.98 σ̂n), no failed point,
 /// largest opening 3e-5–1.2e-4 mm against δ3 = 4.2e-3 mm — as G(σ̂n) = 0.19 N/mm < GIc predicts.
 #[test]
 #[ignore = "known miss: spacing collapses to the blocking-rule limit 2·le (bridged cracks)"]
 fn spacing_follows_shear_lag_recovery() {
-    let (c, f) = (coarse(), fine());
+    let (c, f) = (full(), fine());
     report(c);
     report(f);
     let min_first = |s: &Study| {
@@ -391,12 +407,13 @@ fn spacing_follows_shear_lag_recovery() {
 /// them one element apart; the ligament between them can never crack, and the two cracks never
 /// join into one through-width crack. Expected: collinear cracks on the same fibre line merge when
 /// their tips meet (or a new crack on a line already holding a crack tip becomes a continuation).
-/// Measured: le = 0.1 mm: 4 such lines in the first cracked increment (39 cracks), 14 one
-/// increment later (57 cracks); le = 0.05 mm: 11–12 (41–44 cracks).
+/// Measured: le = 0.1 mm: 2 such lines in the first cracked increment (34 cracks, none through the
+/// width), 15–16 later (68–78 cracks, 6 through the width); le = 0.05 mm (2 mm strip): 4–5 (29–30
+/// cracks, 4 through the width). (At 05ae3ae: 4 and then 14 of 39–57 cracks for le = 0.1.)
 #[test]
 #[ignore = "library bug: collinear cracks on one fibre line are blocked from joining"]
 fn one_crack_per_fibre_line() {
-    let c = coarse();
+    let c = full();
     report(c);
     for p in &c.snaps {
         assert_eq!(
@@ -408,35 +425,15 @@ fn one_crack_per_fibre_line() {
 }
 
 /// KNOWN MISS: the unmodified case (ΔU = 0.002 mm to U_max = 0.12 mm) should run to U_max (or a
-/// load drop). Measured: Termination::NoConvergence at U = 0.0800 mm, σ = 236.44 MPa (57
-/// transverse cracks, ≈ 30 s), still on a rising load ("Newton did not converge in 25 iterations
-/// (relative residual ≈ 1.8e-5); secant fallback: … ≈ 1.4e-4"); le = 0.05 mm (10 mm strip) stops
-/// the same way at U = 0.08003 mm, σ = 235.5 MPa after 230 s.
+/// load drop). Measured: Termination::NoConvergence at U = 0.0802 mm, σ = 237.6 MPa (78
+/// transverse cracks), still on a rising load ("Newton did not converge in 25 iterations (relative
+/// residual 3.5e-3); secant fallback: … 1.4e-4"); at 05ae3ae the same at U = 0.0800 mm,
+/// σ = 236.4 MPa (57 cracks, ≈ 30 s), and le = 0.05 mm (10 mm strip) at U = 0.08003 mm,
+/// σ = 235.5 MPa after 230 s.
 #[test]
-#[ignore = "known miss: the case stops with NoConvergence at ≈ 236 MPa"]
+#[ignore = "known miss: the case stops with NoConvergence at ≈ 237 MPa"]
 fn runs_to_max_displacement() {
-    let mut c = toml_case();
-    c.output.rerun = false;
-    let out = run_case(
-        &c,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .expect("run");
-    let last = out
-        .world
-        .resource::<afem::resources::History>()
-        .rows
-        .last()
-        .cloned()
-        .unwrap();
-    eprintln!(
-        "{:?} at U = {} σ = {}",
-        out.termination, last.applied_displacement_mm, last.nominal_stress_mpa
-    );
-    assert!(out.termination.is_success(), "{:?}", out.termination);
+    let s = full();
+    report(s);
+    assert!(s.termination.is_success(), "{:?}", s.termination);
 }
