@@ -93,6 +93,19 @@ pub struct Summary {
     pub dofs_end: usize,
     /// Crack instances at the end.
     pub cracks: usize,
+    /// Ultimate strength: the peak nominal stress of the run (MPa); the true ultimate strength only
+    /// when `termination` is the load drop.
+    pub ultimate_strength_mpa: f64,
+    /// Nominal stress at which the split length first exceeds 0.5 mm (MPa; 0 if it never does).
+    pub split_initiation_stress_mpa: f64,
+    /// Nominal stress at the first increment with a split element (MPa; 0 if none).
+    pub first_split_element_stress_mpa: f64,
+    /// Split length at the peak (mm).
+    pub split_length_at_peak_mm: f64,
+    /// Transverse crack density along the split at the peak (per mm).
+    pub transverse_crack_density_per_mm: f64,
+    /// Delamination wedge angle at the peak (degrees).
+    pub delamination_wedge_angle_deg: f64,
     /// Model facts.
     pub model: ModelReport,
 }
@@ -122,6 +135,11 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
     let sys = world.resource::<GlobalSystem>();
     let info = world.resource::<RunInfo>();
     let first = h.rows.first();
+    let peak_row = h.rows.iter().max_by(|a, b| {
+        a.nominal_stress_mpa
+            .partial_cmp(&b.nominal_stress_mpa)
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
     let initial_modulus = first
         .map(|r| r.nominal_stress_mpa / (r.applied_displacement_mm / mesh.modelled_length))
         .unwrap_or(0.0);
@@ -144,6 +162,22 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         lu_fallbacks: sys.counters.lu_fallbacks,
         stage_times_s: *world.resource::<StageTimers>(),
         peak_memory_mib: peak_rss_mib(),
+        ultimate_strength_mpa: h.peak_stress,
+        split_initiation_stress_mpa: h
+            .rows
+            .iter()
+            .find(|r| r.split_length_mm > 0.5)
+            .map(|r| r.nominal_stress_mpa)
+            .unwrap_or(0.0),
+        first_split_element_stress_mpa: h
+            .rows
+            .iter()
+            .find(|r| r.split_length_mm > 0.0)
+            .map(|r| r.nominal_stress_mpa)
+            .unwrap_or(0.0),
+        split_length_at_peak_mm: peak_row.map(|r| r.split_length_mm).unwrap_or(0.0),
+        transverse_crack_density_per_mm: peak_row.map(|r| r.transverse_crack_density_per_mm).unwrap_or(0.0),
+        delamination_wedge_angle_deg: peak_row.map(|r| r.delamination_angle_deg).unwrap_or(0.0),
         stalled_attempts: world.resource::<crate::systems::solve::StalledIncrements>().0,
         dofs_end: world.resource::<Dofs>().map.n_dofs,
         cracks: h.rows.last().map(|r| r.cracks).unwrap_or(0),
