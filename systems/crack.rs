@@ -6,7 +6,9 @@
 //! * **Placement**: an element across a crack tip's edge (same ply) continues that crack from the
 //!   tip's exit point; any other qualifying element starts a new crack through its centroid.
 //! * **Blocking**: no crack enters an element that shares a node with an element cut by a
-//!   different crack of the same ply; an element hosts at most one crack.
+//!   different crack of the same ply; an element hosts at most one crack. The one exception is
+//!   joining: when the only other crack nearby is collinear and its tip faces the same element,
+//!   the element continues one crack and the two merge into one instance.
 //! * **Order**: candidates in decreasing f (ties by ply, then quad), re-checked after each
 //!   insertion. Within one round, continuations of existing tips come first (repeated while they
 //!   progress), then at most one new crack per ply (the unblocked element of highest f) with its
@@ -157,13 +159,51 @@ pub fn augment_elements(world: &mut World) {
                 }
                 // Blocking rule.
                 let own = cont.map(|c| c.0);
-                let blocked = std::iter::once(&quad)
+                let others: BTreeSet<Entity> = std::iter::once(&quad)
                     .chain(topo.node_neighbours[quad].iter())
-                    .any(|q| cut_map.get(&(ply, *q)).is_some_and(|c| Some(*c) != own));
-                if blocked {
+                    .filter_map(|q| cut_map.get(&(ply, *q)).copied())
+                    .filter(|c| Some(*c) != own)
+                    .collect();
+                // Joining: the only other crack around is a collinear one whose tip also faces
+                // this element; the element continues `own` and the two cracks merge.
+                let join = match (own, others.len()) {
+                    (Some(_), 1) => {
+                        let b = *others.iter().next().expect("one");
+                        world
+                            .get::<CrackInstance>(b)
+                            .and_then(|ci| ci.tips.iter().position(|t| t.neighbour == Some(quad)).map(|tj| (b, tj)))
+                    }
+                    _ => None,
+                };
+                if !others.is_empty() && join.is_none() {
                     continue;
                 }
-                if let Some(c) = insert_element(world, &case, &mesh, &topo, ply, quad, elem, cont, increment) {
+                if let Some(c) = insert_element(
+                    world,
+                    &case,
+                    &mesh,
+                    &topo,
+                    ply,
+                    quad,
+                    elem,
+                    cont,
+                    join.map(|j| j.0),
+                    increment,
+                ) {
+                    if let (Some((b, tj)), Some((_, ti))) = (join, cont) {
+                        merge_cracks(world, c, ti, b, tj);
+                        let quads_b: Vec<usize> = world
+                            .get::<CrackInstance>(c)
+                            .map(|ci| ci.quads.clone())
+                            .unwrap_or_default();
+                        for q in quads_b {
+                            cut_map.insert((ply, q), c);
+                        }
+                        if let Some(list) = cracks_by_ply.get_mut(&ply) {
+                            list.retain(|x| *x != b);
+                        }
+                        touched.remove(&b);
+                    }
                     cut_map.insert((ply, quad), c);
                     if cont.is_none() {
                         cracks_by_ply.entry(ply).or_default().push(c);
@@ -194,6 +234,65 @@ pub fn augment_elements(world: &mut World) {
     world.resource_mut::<CrackLog>().time_s += t0.elapsed().as_secs_f64();
 }
 
+/// Merges crack `b` into crack `a` after `a` has grown at its tip `ta` into the element that
+/// `b`'s tip `tb` faced: `b`'s elements join `a` (in order along the fibre line), `b`'s far tip
+/// becomes `a`'s tip `ta`, `b`'s ghosts join `a`'s ghost-node set (the junction nodes are untied
+/// by [`finalize`]), and `b`'s crack and ghost-set components are removed (saved for undo).
+fn merge_cracks(world: &mut World, a: Entity, ta: usize, b: Entity, tb: usize) {
+    save_entity(world, b);
+    let Some(cb) = world.get::<CrackInstance>(b).cloned() else {
+        return;
+    };
+    save_entity(world, cb.ghosts);
+    let gb = world.get::<GhostNodeSet>(cb.ghosts).cloned().unwrap_or_default();
+    for &e in &cb.elements {
+        save_entity(world, e);
+        if let Some(seg) = world.get::<CutElement>(e).map(|c| c.segment) {
+            save_entity(world, seg);
+            if let Some(mut s) = world.get_mut::<CohesiveSegment>(seg) {
+                s.crack = a;
+            }
+        }
+        if let Some(mut c) = world.get_mut::<CutElement>(e) {
+            c.crack = a;
+        }
+    }
+    // b's elements ordered from the junction outwards.
+    let (mut els, mut quads) = (cb.elements.clone(), cb.quads.clone());
+    if tb == 1 {
+        els.reverse();
+        quads.reverse();
+    }
+    let far = cb.tips[1 - tb];
+    let ghosts_a = {
+        let Some(mut ca) = world.get_mut::<CrackInstance>(a) else {
+            return;
+        };
+        if ta == 1 {
+            ca.elements.extend(els);
+            ca.quads.extend(quads);
+        } else {
+            els.reverse();
+            quads.reverse();
+            let mut e2 = els;
+            e2.extend(ca.elements.iter().copied());
+            let mut q2 = quads;
+            q2.extend(ca.quads.iter().copied());
+            ca.elements = e2;
+            ca.quads = q2;
+        }
+        ca.tips[ta] = far;
+        ca.ghosts
+    };
+    if let Some(mut ga) = world.get_mut::<GhostNodeSet>(ghosts_a) {
+        for (n, g) in gb.nodes {
+            ga.nodes.entry(n).or_insert(g);
+        }
+    }
+    world.entity_mut(b).remove::<CrackInstance>();
+    world.entity_mut(cb.ghosts).remove::<GhostNodeSet>();
+}
+
 /// The crack and tip index whose tip edge leads into `quad`, if any.
 fn find_tip(world: &World, cracks: Option<&Vec<Entity>>, quad: usize) -> Option<(Entity, usize)> {
     for &c in cracks? {
@@ -218,6 +317,7 @@ fn insert_element(
     quad: usize,
     elem: Entity,
     cont: Option<(Entity, usize)>,
+    join: Option<Entity>,
     increment: usize,
 ) -> Option<Entity> {
     let nodes = mesh.mesh.quads[quad];
@@ -246,7 +346,16 @@ fn insert_element(
         Some((c, ti)) => {
             let ci = world.get::<CrackInstance>(c)?;
             let gs = world.get::<GhostNodeSet>(ci.ghosts)?;
-            let forced = nodes.map(|n| gs.nodes.get(&n).map(|g| g.side));
+            // When joining, the other crack's node sides are forced too (shared junction nodes).
+            let other = join
+                .and_then(|b| world.get::<CrackInstance>(b))
+                .and_then(|cb| world.get::<GhostNodeSet>(cb.ghosts));
+            let forced = nodes.map(|n| {
+                gs.nodes
+                    .get(&n)
+                    .or_else(|| other.and_then(|o| o.nodes.get(&n)))
+                    .map(|g| g.side)
+            });
             (ci.tips[ti].point, forced)
         }
         None => (mesh.mesh.centroid(quad), [None; 4]),
@@ -633,6 +742,7 @@ struct Saved {
     crack: Option<CrackInstance>,
     ghosts: Option<GhostNodeSet>,
     cut: Option<CutElement>,
+    segment: Option<CohesiveSegment>,
 }
 
 fn undo_mut(world: &mut World) -> Mut<'_, AugmentUndo> {
@@ -655,6 +765,7 @@ fn save_entity(world: &mut World, e: Entity) {
         crack: world.get::<CrackInstance>(e).cloned(),
         ghosts: world.get::<GhostNodeSet>(e).cloned(),
         cut: world.get::<CutElement>(e).cloned(),
+        segment: world.get::<CohesiveSegment>(e).cloned(),
     };
     undo_mut(world).saved.insert(e, s);
 }
@@ -716,6 +827,9 @@ pub fn rollback_augmentation(world: &mut World) {
             em.insert(x);
         }
         if let Some(x) = s.ghosts {
+            em.insert(x);
+        }
+        if let Some(x) = s.segment {
             em.insert(x);
         }
         match s.cut {

@@ -411,7 +411,7 @@ fn spacing_follows_shear_lag_recovery() {
 /// width), 15–16 later (68–78 cracks, 6 through the width); le = 0.05 mm (2 mm strip): 4–5 (29–30
 /// cracks, 4 through the width). (At 05ae3ae: 4 and then 14 of 39–57 cracks for le = 0.1.)
 #[test]
-#[ignore = "library bug: collinear cracks on one fibre line are blocked from joining"]
+#[ignore = "partial: collinear cracks now join when the element between them meets the criterion (le 0.1: 0 shared lines from 236.2 MPa), but at the first cracked increment 2 lines still hold two cracks with an uncracked ligament"]
 fn one_crack_per_fibre_line() {
     let c = full();
     report(c);
