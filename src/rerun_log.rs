@@ -135,6 +135,8 @@ impl RerunSink {
 
     fn log_static(&self, world: &World) -> Result<(), rerun::RecordingStreamError> {
         let case = &world.resource::<Case>().0;
+        // The model lies in the x–y plane: z up makes the 3-D view look down on it.
+        self.rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         self.rec.log_static(
             "description",
             &rerun::TextDocument::new(format!(
