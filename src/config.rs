@@ -334,6 +334,11 @@ pub struct BoundaryConfig {
     /// y = 0, u_y = U on y = width; the same strip rotated by 90°).
     #[serde(default)]
     pub load_axis: LoadAxis,
+    /// Strip: in-plane double cantilever (DESIGN.md 7.6) instead of tension: the end x = length is
+    /// clamped (u_x = u_y = 0) and the end x = 0 is opened, u_y = +U/2 on the nodes above the
+    /// mid-line and −U/2 below it (U = the opening δ); the load is the reaction of the upper arm.
+    #[serde(default)]
+    pub dcb: bool,
 }
 
 /// Axis of the prescribed end displacement of a strip.
@@ -354,6 +359,7 @@ impl Default for BoundaryConfig {
             y_symmetry: false,
             fix_uy_everywhere: false,
             load_axis: LoadAxis::X,
+            dcb: false,
         }
     }
 }

@@ -287,7 +287,31 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
         [case.output.gauge_y, gauge_x]
     };
     let gauge = (mesh.nearest_node(gauge_point), symmetric_gauge, axis);
-    for p in 0..n_plies {
+    let dcb = matches!(case.geometry, GeometryConfig::Strip { .. }) && case.boundary.dcb;
+    if dcb {
+        let GeometryConfig::Strip { width, .. } = &case.geometry else {
+            unreachable!()
+        };
+        let mid = width / 2.0;
+        for p in 0..n_plies {
+            for &n in &mesh.sets.x_max {
+                pres.push((dof(p, n, 0), 0.0));
+                pres.push((dof(p, n, 1), 0.0));
+            }
+            for &n in &mesh.sets.x_min {
+                let y = mesh.nodes[n][1];
+                if (y - mid).abs() < 1e-9 * width {
+                    continue;
+                }
+                let f = if y > mid { 0.5 } else { -0.5 };
+                pres.push((dof(p, n, 1), f));
+                if y > mid {
+                    load_dofs.push(dof(p, n, 1));
+                }
+            }
+        }
+    }
+    for p in (0..n_plies).filter(|_| !dcb) {
         for &n in start {
             pres.push((dof(p, n, axis), 0.0));
         }
@@ -314,7 +338,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
             }
         }
     }
-    for &p in &loaded {
+    for &p in loaded.iter().filter(|_| !dcb) {
         for &n in end {
             pres.push((dof(p, n, axis), 1.0));
             load_dofs.push(dof(p, n, axis));

@@ -574,7 +574,8 @@ fn rebuild_interface_points(world: &mut World, mesh: &MeshGeometry, topo: &Topol
 fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &BTreeSet<Entity>) {
     let n_nodes = mesh.mesh.nodes.len();
     let phys = |p: usize, n: usize, c: usize| 2 * (p * n_nodes + n) + c;
-    let mut new_ghosts: Vec<(usize, usize, bool)> = Vec::new(); // (ghost dof, physical dof, inherits its condition)
+    // (ghost dof, physical dof it copies, physical dof whose Dirichlet condition it takes)
+    let mut new_ghosts: Vec<(usize, usize, Option<usize>)> = Vec::new();
     let base_fixed: BTreeSet<usize> = world.resource::<Dofs>().base_prescribed.iter().map(|p| p.0).collect();
     let mut n_dofs = world.resource::<Dofs>().map.n_dofs;
     for &c in touched {
@@ -610,10 +611,22 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
                     n_dofs += 2;
                     g.dofs = Some([dx, dx + 1]);
                     for c in 0..2 {
-                        let inherit = crossed.iter().any(|edge| {
-                            edge.contains(&n) && edge.iter().all(|&m| base_fixed.contains(&phys(ci.ply_index, m, c)))
+                        // The ghost of n serves the ME on the other side of the crack, whose part
+                        // of the crossed constrained edge ends at the edge's other node m: the
+                        // ghost takes m's condition (equal to n's on a symmetry plane; the other
+                        // arm's opening in a DCB).
+                        let from = crossed.iter().find_map(|edge| {
+                            let m = if edge[0] == n {
+                                edge[1]
+                            } else if edge[1] == n {
+                                edge[0]
+                            } else {
+                                return None;
+                            };
+                            let (dn, dm) = (phys(ci.ply_index, n, c), phys(ci.ply_index, m, c));
+                            (base_fixed.contains(&dn) && base_fixed.contains(&dm)).then_some(dm)
                         });
-                        new_ghosts.push((dx + c, phys(ci.ply_index, n, c), inherit));
+                        new_ghosts.push((dx + c, phys(ci.ply_index, n, c), from));
                     }
                 }
             }
@@ -688,15 +701,16 @@ fn finalize(world: &mut World, mesh: &MeshGeometry, topo: &Topology, touched: &B
     dofs.u_committed.resize(n_dofs, 0.0);
     dofs.du_prescribed.resize(n_dofs, 0.0);
     let mut ghost_of: BTreeMap<usize, usize> = BTreeMap::new();
-    for (g, p, inherit) in new_ghosts {
-        dofs.u[g] = dofs.u[p];
-        dofs.u_committed[g] = dofs.u_committed[p];
-        dofs.du_prescribed[g] = if inherit { dofs.du_prescribed[p] } else { 0.0 };
-        ghost_of.insert(g, p);
-        if inherit {
+    for (g, p, from) in new_ghosts {
+        let src = from.unwrap_or(p);
+        dofs.u[g] = dofs.u[src];
+        dofs.u_committed[g] = dofs.u_committed[src];
+        dofs.du_prescribed[g] = if from.is_some() { dofs.du_prescribed[src] } else { 0.0 };
+        ghost_of.insert(g, src);
+        if from.is_some() {
             dofs.ghost_inherits.insert(g);
             // A ghost copy of a loaded-end dof carries part of the reaction.
-            if dofs.load_dofs.contains(&p) {
+            if dofs.load_dofs.contains(&src) {
                 dofs.load_dofs.push(g);
             }
         }
