@@ -51,11 +51,7 @@ fn main() {
                 case.load.increments = (case.load.increments / 3).max(1);
             }
         }
-        let opts = RunOptions {
-            out_dir: None,
-            threads: 2,
-            rerun: false,
-        };
+        let opts = RunOptions::in_memory(2);
         let o = run_case(&case, &opts, |_| {}).expect("run");
         let w = &o.world;
         let t = *w.resource::<StageTimers>();

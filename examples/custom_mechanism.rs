@@ -81,11 +81,7 @@ fn main() {
     case.mesh.element_size = if short { 0.25 } else { 0.1 };
     case.load.max_displacement = 0.2; // 1 % strain: σ90 goes past σ̂n·ONSET
     case.load.increments = if short { 10 } else { 40 };
-    let opts = RunOptions {
-        out_dir: None,
-        threads: 2,
-        rerun: false,
-    };
+    let opts = RunOptions::in_memory(2);
 
     // Step 3: the same case with the mechanism added to the schedules.
     let mut with = run_case_with(

@@ -27,16 +27,7 @@ fn main() {
     case.mesh.element_size = if short { 0.4 } else { 0.2 };
     case.load.max_displacement = 0.25;
     case.load.increments = if short { 8 } else { 12 };
-    let mut o = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 2,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .expect("run");
+    let mut o = run_case(&case, &RunOptions::in_memory(2), |_| {}).expect("run");
     let w = &mut o.world;
 
     // Step 2: crack instances.

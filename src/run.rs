@@ -48,6 +48,17 @@ pub fn peak_rss_mib() -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+impl RunOptions {
+    /// A run in memory: no output folder, no recording, `threads` kernel threads (tests, studies).
+    pub fn in_memory(threads: usize) -> Self {
+        Self {
+            out_dir: None,
+            threads,
+            rerun: false,
+        }
+    }
+}
+
 /// `summary.json`.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Summary {

@@ -426,11 +426,11 @@ fn insert_element(
     let mut pts2 = Vec::new();
     polygon_points(&xy, &cut.poly[0], &mut pts1);
     polygon_points(&xy, &cut.poly[1], &mut pts2);
+    let split = pts1.len();
     {
         let mut ip = world.get_mut::<PlyIntegration>(elem)?;
         let old_pos: Vec<[f64; 2]> = ip.points.iter().map(|p| physical_point(&xy, p[0], p[1])).collect();
         let old = ip.committed.clone();
-        let split = pts1.len();
         let mut points = pts1;
         points.extend(pts2);
         let committed: Vec<_> = points
@@ -440,13 +440,7 @@ fn insert_element(
         ip.trial = committed.clone();
         ip.committed = committed;
         ip.points = points;
-        let _ = split;
     }
-    let split = {
-        let mut tmp = Vec::new();
-        polygon_points(&xy, &cut.poly[0], &mut tmp);
-        tmp.len()
-    };
     // Cohesive segment.
     let mut sp = Vec::new();
     segment_points(cut.a, cut.b, case.cracking.segment_points, &mut sp);

@@ -45,11 +45,7 @@ fn asset(rel: &str) -> PathBuf {
 }
 
 fn run(case: &CaseConfig) -> RunOutcome {
-    let opts = RunOptions {
-        out_dir: None,
-        threads: 1,
-        rerun: false,
-    };
+    let opts = RunOptions::in_memory(1);
     let out = run_case(case, &opts, |_| {}).expect("run_case failed");
     assert!(
         out.termination.is_success(),

@@ -60,16 +60,7 @@ struct Run {
 
 fn run(c: &CaseConfig) -> Run {
     let t0 = std::time::Instant::now();
-    let out = run_case(
-        c,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .expect("run");
+    let out = run_case(c, &RunOptions::in_memory(1), |_| {}).expect("run");
     Run {
         rows: out.world.resource::<History>().rows.clone(),
         termination: out.termination,

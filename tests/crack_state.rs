@@ -64,16 +64,7 @@ fn run_dnt() -> (CaseConfig, World, f64) {
     case.load.increments = 10;
     case.output.rerun = false;
     let t0 = std::time::Instant::now();
-    let out = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .expect("run");
+    let out = run_case(&case, &RunOptions::in_memory(1), |_| {}).expect("run");
     let secs = t0.elapsed().as_secs_f64();
     assert!(out.termination.is_success(), "{:?}", out.termination);
     (case, out.world, secs)
@@ -599,40 +590,32 @@ rerun = false
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/off_axis_crack_at_loaded_end.toml");
     let case = CaseConfig::from_toml_str(text, &p).expect("case");
     let mut seen = Vec::new();
-    let out = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |w| {
-            let m = w.resource::<afem::resources::Measures>();
-            if m.cracks == 0 {
-                return;
-            }
-            let dofs = w.resource::<Dofs>();
-            let sys = w.resource::<afem::resources::GlobalSystem>();
-            let held_at_u: Vec<usize> = dofs.map.prescribed.iter().filter(|p| p.1 == 1.0).map(|p| p.0).collect();
-            let f_all: f64 = held_at_u.iter().map(|&d| sys.force[d]).sum();
-            // x components (even dofs) held at 0: the x = 0 face, physical and ghost.
-            let f_x0: f64 = dofs
-                .map
-                .prescribed
-                .iter()
-                .filter(|p| p.1 == 0.0 && p.0 % 2 == 0)
-                .map(|p| sys.force[p.0])
-                .sum();
-            seen.push((
-                m.increment,
-                m.reaction_force_n,
-                f_all,
-                f_x0,
-                held_at_u.len(),
-                dofs.load_dofs.len(),
-            ));
-        },
-    )
+    let out = run_case(&case, &RunOptions::in_memory(1), |w| {
+        let m = w.resource::<afem::resources::Measures>();
+        if m.cracks == 0 {
+            return;
+        }
+        let dofs = w.resource::<Dofs>();
+        let sys = w.resource::<afem::resources::GlobalSystem>();
+        let held_at_u: Vec<usize> = dofs.map.prescribed.iter().filter(|p| p.1 == 1.0).map(|p| p.0).collect();
+        let f_all: f64 = held_at_u.iter().map(|&d| sys.force[d]).sum();
+        // x components (even dofs) held at 0: the x = 0 face, physical and ghost.
+        let f_x0: f64 = dofs
+            .map
+            .prescribed
+            .iter()
+            .filter(|p| p.1 == 0.0 && p.0 % 2 == 0)
+            .map(|p| sys.force[p.0])
+            .sum();
+        seen.push((
+            m.increment,
+            m.reaction_force_n,
+            f_all,
+            f_x0,
+            held_at_u.len(),
+            dofs.load_dofs.len(),
+        ));
+    })
     .expect("run");
     let mut w = out.world;
     let reaches_end = w

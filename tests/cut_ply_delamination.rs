@@ -168,16 +168,7 @@ fn run_mesh(nx: usize) -> MeshRun {
         _ => panic!("strip expected"),
     };
     let t0 = std::time::Instant::now();
-    let out = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .expect("run");
+    let out = run_case(&case, &RunOptions::in_memory(1), |_| {}).expect("run");
     let seconds = t0.elapsed().as_secs_f64();
     let mut world = out.world;
     let law = match world.resource::<InterfaceModels>().0[0] {

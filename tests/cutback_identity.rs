@@ -190,16 +190,7 @@ fn compare(a: &[Snapshot], b: &[Snapshot]) -> f64 {
 
 fn run_with_snapshots(case: &CaseConfig) -> (Termination, Vec<Snapshot>) {
     let mut snaps = Vec::new();
-    let out = run_case(
-        case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |w| snaps.push(snapshot(w)),
-    )
-    .expect("run");
+    let out = run_case(case, &RunOptions::in_memory(1), |w| snaps.push(snapshot(w))).expect("run");
     (out.termination, snaps)
 }
 

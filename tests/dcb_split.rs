@@ -39,16 +39,7 @@ fn beam_load(delta: f64) -> f64 {
 fn dcb_follows_beam_theory() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dcb_split.toml");
     let case = CaseConfig::load(&path).unwrap();
-    let o = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .unwrap();
+    let o = run_case(&case, &RunOptions::in_memory(1), |_| {}).unwrap();
     let h = o.world.resource::<History>();
     assert!(!h.rows.is_empty());
     for r in &h.rows {
@@ -83,16 +74,7 @@ fn dcb_split_runs_along_the_mid_line() {
     let mut case = CaseConfig::load(&path).unwrap();
     case.load.max_displacement = 0.6;
     case.load.increments = 30;
-    let mut o = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .unwrap();
+    let mut o = run_case(&case, &RunOptions::in_memory(1), |_| {}).unwrap();
     let mesh = o.world.resource::<afem::resources::MeshGeometry>().clone();
     let mut q = o.world.query::<&afem::components::CrackInstance>();
     let split = q

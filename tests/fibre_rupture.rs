@@ -53,27 +53,19 @@ struct Inc {
 fn run(case: &CaseConfig) -> (Vec<Inc>, Termination, f64) {
     let t0 = std::time::Instant::now();
     let mut incs = Vec::new();
-    let out = run_case(
-        case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |world| {
-            let mut q = world
-                .try_query::<(&PlyElement, &ElementAverage, &FibreRupture)>()
-                .expect("ply element components (PlyElement, ElementAverage, FibreRupture)");
-            let mut eps11 = Vec::new();
-            let mut ruptured = Vec::new();
-            for (_, avg, fr) in q.iter(world) {
-                eps11.push(avg.strain_local[0]);
-                ruptured.push(fr.ruptured);
-            }
-            let row = world.resource::<History>().rows.last().unwrap().clone();
-            incs.push(Inc { row, eps11, ruptured });
-        },
-    )
+    let out = run_case(case, &RunOptions::in_memory(1), |world| {
+        let mut q = world
+            .try_query::<(&PlyElement, &ElementAverage, &FibreRupture)>()
+            .expect("ply element components (PlyElement, ElementAverage, FibreRupture)");
+        let mut eps11 = Vec::new();
+        let mut ruptured = Vec::new();
+        for (_, avg, fr) in q.iter(world) {
+            eps11.push(avg.strain_local[0]);
+            ruptured.push(fr.ruptured);
+        }
+        let row = world.resource::<History>().rows.last().unwrap().clone();
+        incs.push(Inc { row, eps11, ruptured });
+    })
     .expect("run");
     (incs, out.termination, t0.elapsed().as_secs_f64())
 }

@@ -172,16 +172,7 @@ fn stops_with_exit_code_3_and_keeps_a_complete_history() {
     );
 
     // The same case in-process: same stop, same numbers.
-    let run = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .expect("in-process run");
+    let run = run_case(&case, &RunOptions::in_memory(1), |_| {}).expect("in-process run");
     assert!(
         matches!(run.termination, Termination::NoConvergence(_)),
         "{:?}",

@@ -25,16 +25,7 @@ fn plasticity_in_cut_elements_conserves_energy() {
     case.load.max_displacement = 0.25;
     case.load.increments = 10;
     case.validate().unwrap();
-    let mut o = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .unwrap();
+    let mut o = run_case(&case, &RunOptions::in_memory(1), |_| {}).unwrap();
     let h = o.world.resource::<History>().clone();
     assert!(!h.rows.is_empty());
     for r in &h.rows {

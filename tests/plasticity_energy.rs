@@ -29,16 +29,7 @@ fn case() -> CaseConfig {
 
 fn run(case: &CaseConfig) -> (Vec<Measures>, Termination, f64) {
     let t0 = std::time::Instant::now();
-    let out = run_case(
-        case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .expect("run");
+    let out = run_case(case, &RunOptions::in_memory(1), |_| {}).expect("run");
     let rows = out.world.resource::<History>().rows.clone();
     (rows, out.termination, t0.elapsed().as_secs_f64())
 }

@@ -65,54 +65,46 @@ fn run() -> (Vec<Row>, Termination, f64) {
     let case = CaseConfig::load(&case_path()).expect("case loads");
     let t0 = std::time::Instant::now();
     let mut rows: Vec<Row> = Vec::new();
-    let out = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |world| {
-            let mesh = world.resource::<MeshGeometry>();
-            let nodes = &mesh.mesh.nodes;
-            let (cx, cy) = (5.0, 5.0);
-            let mut q = world
-                .try_query::<(&PlyElement, &ElementAverage)>()
-                .expect("ply components registered");
-            // The element whose centroid is nearest the centre of the strip, in each ply.
-            let mut best: Vec<(f64, Centre)> = Vec::new();
-            for (el, avg) in q.iter(world) {
-                let c = el.nodes.iter().fold([0.0, 0.0], |acc, &n| {
-                    [acc[0] + 0.25 * nodes[n][0], acc[1] + 0.25 * nodes[n][1]]
-                });
-                let d = (c[0] - cx).hypot(c[1] - cy);
-                let st = Centre {
-                    ply: el.ply_index,
-                    stress_local: avg.stress_local,
-                    strain_local: avg.strain_local,
-                    stress_global: avg.stress_global,
-                };
-                match best.iter_mut().find(|b| b.1.ply == el.ply_index) {
-                    Some(b) if d < b.0 => *b = (d, st),
-                    Some(_) => {}
-                    None => best.push((d, st)),
-                }
+    let out = run_case(&case, &RunOptions::in_memory(1), |world| {
+        let mesh = world.resource::<MeshGeometry>();
+        let nodes = &mesh.mesh.nodes;
+        let (cx, cy) = (5.0, 5.0);
+        let mut q = world
+            .try_query::<(&PlyElement, &ElementAverage)>()
+            .expect("ply components registered");
+        // The element whose centroid is nearest the centre of the strip, in each ply.
+        let mut best: Vec<(f64, Centre)> = Vec::new();
+        for (el, avg) in q.iter(world) {
+            let c = el.nodes.iter().fold([0.0, 0.0], |acc, &n| {
+                [acc[0] + 0.25 * nodes[n][0], acc[1] + 0.25 * nodes[n][1]]
+            });
+            let d = (c[0] - cx).hypot(c[1] - cy);
+            let st = Centre {
+                ply: el.ply_index,
+                stress_local: avg.stress_local,
+                strain_local: avg.strain_local,
+                stress_global: avg.stress_global,
+            };
+            match best.iter_mut().find(|b| b.1.ply == el.ply_index) {
+                Some(b) if d < b.0 => *b = (d, st),
+                Some(_) => {}
+                None => best.push((d, st)),
             }
-            for b in &best {
-                assert!(b.0 < 1e-9, "no element centred on the strip centre");
-            }
-            best.sort_by_key(|b| b.1.ply);
-            let h = world.resource::<History>();
-            let r = h.rows.last().expect("a committed row");
-            rows.push((
-                r.nominal_stress_mpa,
-                r.nominal_strain_x,
-                r.nominal_strain_y,
-                r.applied_displacement_mm,
-                best.into_iter().map(|b| b.1).collect(),
-            ));
-        },
-    )
+        }
+        for b in &best {
+            assert!(b.0 < 1e-9, "no element centred on the strip centre");
+        }
+        best.sort_by_key(|b| b.1.ply);
+        let h = world.resource::<History>();
+        let r = h.rows.last().expect("a committed row");
+        rows.push((
+            r.nominal_stress_mpa,
+            r.nominal_strain_x,
+            r.nominal_strain_y,
+            r.applied_displacement_mm,
+            best.into_iter().map(|b| b.1).collect(),
+        ));
+    })
     .expect("run");
     let secs = t0.elapsed().as_secs_f64();
     (rows, out.termination, secs)
@@ -230,16 +222,7 @@ fn binary_writes_nominal_strain_columns() {
     let mut case = CaseConfig::load(&case_path()).unwrap();
     case.load.increments = 10;
     case.validate().unwrap();
-    let out = run_case(
-        &case,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |_| {},
-    )
-    .unwrap();
+    let out = run_case(&case, &RunOptions::in_memory(1), |_| {}).unwrap();
     let h = out.world.resource::<History>();
     assert_eq!(h.rows.len(), csv.len());
     for (row, m) in csv.iter().zip(&h.rows) {

@@ -65,11 +65,7 @@ fn cut_ply_shear_lag() {
     assert!(case.boundary.fix_uy_everywhere);
     assert!(!case.mechanisms.delamination);
 
-    let opts = RunOptions {
-        out_dir: None,
-        threads: 1,
-        rerun: false,
-    };
+    let opts = RunOptions::in_memory(1);
     let mut out = run_case(&case, &opts, |_| {}).expect("run");
     assert!(out.termination.is_success(), "{:?}", out.termination);
 

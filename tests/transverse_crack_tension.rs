@@ -190,16 +190,7 @@ fn run_study(h: f64, length: f64, u_max: f64, increments: usize) -> Study {
     let ny = (width / h).round() as usize;
     let mut snaps = Vec::new();
     let t0 = std::time::Instant::now();
-    let out = run_case(
-        &c,
-        &RunOptions {
-            out_dir: None,
-            threads: 1,
-            rerun: false,
-        },
-        |w| snaps.push(snapshot(w, h, ny)),
-    )
-    .expect("run");
+    let out = run_case(&c, &RunOptions::in_memory(1), |w| snaps.push(snapshot(w, h, ny))).expect("run");
     let secs = t0.elapsed().as_secs_f64();
     let log = out.world.get_resource::<CrackLog>().cloned().unwrap_or_default();
     let mesh = out.world.resource::<afem::resources::MeshGeometry>();
