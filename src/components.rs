@@ -87,6 +87,10 @@ pub struct ElementAverage {
     pub stress_global: [f64; 3],
     /// Plastic shear strain magnitude, averaged (-).
     pub plastic_shear: f64,
+    /// For an uncut element across a crack tip of its ply: the ply-frame stress [σ11, σ22, τ12]
+    /// (MPa) extrapolated from its 2×2 Gauss points to the tip's exit point (the growth check,
+    /// [`crate::config::GrowthStress::Tip`]); None elsewhere.
+    pub tip_stress_local: Option<[f64; 3]>,
 }
 
 /// Quadratic initiation index f = (⟨σn⟩/σ̂n)² + (τs/τ̂s)² of an uncracked ply element (DESIGN.md 3.2).

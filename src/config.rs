@@ -287,6 +287,23 @@ pub struct CrackingConfig {
     /// Largest number of elements augmented in one damage round (-). Default 50.
     #[serde(default = "default_max_insertions")]
     pub max_insertions_per_round: usize,
+    /// Where the growth check of an element just ahead of a crack tip takes its stress:
+    /// "tip" (default: the larger of the element average and the stress extrapolated from the
+    /// element's Gauss points to the tip's exit point) or "element_average" (DESIGN.md 3.2 to the
+    /// letter). New cracks always use the element average.
+    #[serde(default)]
+    pub growth_stress: GrowthStress,
+}
+
+/// Stress used by the growth check of an element across a crack tip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GrowthStress {
+    /// max(f(element average), f(stress extrapolated to the tip point)).
+    #[default]
+    Tip,
+    /// The element average only.
+    ElementAverage,
 }
 
 fn default_crack_stiffness() -> f64 {
@@ -311,6 +328,7 @@ impl Default for CrackingConfig {
             single_crack_at: None,
             single_crack_ply: 0,
             max_insertions_per_round: default_max_insertions(),
+            growth_stress: GrowthStress::default(),
         }
     }
 }
@@ -339,6 +357,11 @@ pub struct BoundaryConfig {
     /// mid-line and −U/2 below it (U = the opening δ); the load is the reaction of the upper arm.
     #[serde(default)]
     pub dcb: bool,
+    /// DCB starter notch length a0 (mm, default 0): the element row on the mid-line (an odd
+    /// `mesh.ny` puts one there) is removed for x < a0, a saw-cut of one row's width from which
+    /// the split starts by augmentation.
+    #[serde(default)]
+    pub dcb_notch_length: f64,
 }
 
 /// Axis of the prescribed end displacement of a strip.
@@ -360,6 +383,7 @@ impl Default for BoundaryConfig {
             fix_uy_everywhere: false,
             load_axis: LoadAxis::X,
             dcb: false,
+            dcb_notch_length: 0.0,
         }
     }
 }
@@ -667,6 +691,17 @@ impl CaseConfig {
             GeometryConfig::Strip { length, width } => {
                 c.positive("geometry.length", *length)?;
                 c.positive("geometry.width", *width)?;
+                let a0 = self.boundary.dcb_notch_length;
+                if a0 != 0.0 {
+                    if !self.boundary.dcb {
+                        return Err(c.invalid(
+                            "boundary.dcb_notch_length",
+                            format!("{a0}"),
+                            "0 unless boundary.dcb = true".into(),
+                        ));
+                    }
+                    c.range("boundary.dcb_notch_length", a0, 0.0, 0.5 * length, true, false)?;
+                }
             }
         }
         c.positive("mesh.element_size", self.mesh.element_size)?;

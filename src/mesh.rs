@@ -563,6 +563,13 @@ impl Mesh {
         [self.nodes[q[0]], self.nodes[q[1]], self.nodes[q[2]], self.nodes[q[3]]]
     }
 
+    /// Removes the quads with `keep[q] == false` (nodes stay; a removed quad's nodes must still
+    /// belong to a kept quad, or their dofs are left without stiffness). Quad indices shift down.
+    pub fn retain_quads(&mut self, keep: &[bool]) {
+        let mut k = keep.iter();
+        self.quads.retain(|_| *k.next().unwrap_or(&true));
+    }
+
     /// Signed area of element `e` (shoelace formula; positive for
     /// counter-clockwise nodes).
     pub fn quad_area(&self, e: usize) -> f64 {

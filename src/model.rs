@@ -76,7 +76,28 @@ pub fn build_mesh(case: &CaseConfig) -> Result<Mesh, ConfigError> {
         GeometryConfig::Strip { length, width } => {
             let nx = m.nx.unwrap_or(((length / m.element_size).round() as usize).max(1));
             let ny = m.ny.unwrap_or(((width / m.element_size).round() as usize).max(1));
-            mesh::strip(*length, *width, nx, ny)
+            let a0 = case.boundary.dcb_notch_length;
+            if a0 > 0.0 && ny % 2 == 0 {
+                return Err(invalid(
+                    case,
+                    "mesh.ny",
+                    format!("{ny}"),
+                    "an odd number of element rows when boundary.dcb_notch_length > 0".into(),
+                ));
+            }
+            mesh::strip(*length, *width, nx, ny).map(|mut mesh| {
+                if a0 > 0.0 {
+                    let mid = 0.5 * width;
+                    let keep: Vec<bool> = (0..mesh.quads.len())
+                        .map(|q| {
+                            let c = mesh.centroid(q);
+                            !((c[1] - mid).abs() < 1e-9 * width && c[0] < a0)
+                        })
+                        .collect();
+                    mesh.retain_quads(&keep);
+                }
+                mesh
+            })
         }
     };
     res.map_err(|e| invalid(case, "mesh", e.to_string(), "a valid mesh (see message)".into()))

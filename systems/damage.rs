@@ -30,9 +30,13 @@ pub fn check_initiation(
         }
         f.0 = match p.strengths {
             Some((sn, ts)) => {
-                let n = avg.stress_local[1].max(0.0) / sn;
-                let s = avg.stress_local[2] / ts;
-                n * n + s * s
+                let index = |s: &[f64; 3]| {
+                    let n = s[1].max(0.0) / sn;
+                    let t = s[2] / ts;
+                    n * n + t * t
+                };
+                let tip = avg.tip_stress_local.as_ref().map_or(0.0, index);
+                index(&avg.stress_local).max(tip)
             }
             None => 0.0,
         };
