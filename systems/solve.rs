@@ -16,6 +16,16 @@ pub struct LastResidual(pub f64, pub f64);
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct StalledIncrements(pub usize);
 
+/// The iterate with the smallest relative residual below `solver.stall_tolerance` seen in the
+/// current attempt (its displacements), the state the stall rule accepts.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct BestIterate {
+    /// Its relative residual (∞ when none).
+    pub rel: f64,
+    /// Its displacements.
+    pub u: Vec<f64>,
+}
+
 /// Set by damage systems when they changed the model (rupture, new cracks): triggers another
 /// equilibrium at the same load.
 #[derive(Resource, Clone, Copy, Debug, Default)]
@@ -201,6 +211,10 @@ fn newton_with_fallback(
 ) -> Result<(usize, f64), (usize, String)> {
     let u0 = world.resource::<Dofs>().u.clone();
     let trials0 = save_trials(world);
+    world.insert_resource(BestIterate {
+        rel: f64::INFINITY,
+        u: Vec::new(),
+    });
     let (it1, msg) = match newton(world, s, predictor) {
         Ok(r) => return Ok(r),
         Err(e) => e,
@@ -218,10 +232,8 @@ fn newton_with_fallback(
     let (it2, rel2) = match r {
         Ok(v) => v,
         Err((it2, msg2)) => {
-            let last = world.resource::<LastResidual>().0;
-            if last <= s.stall_tolerance.unwrap_or(s.residual_tolerance) {
-                world.resource_mut::<StalledIncrements>().0 += 1;
-                return Ok((it1 + it2, last));
+            if let Some(rel) = accept_best(world, s) {
+                return Ok((it1 + it2, rel));
             }
             return Err((it1 + it2, format!("{msg}; secant fallback: {msg2}")));
         }
@@ -244,20 +256,33 @@ fn newton_with_fallback(
             world.resource_mut::<crate::resources::TangentMode>().secant = false;
             match r {
                 Ok((it4, rel)) => Ok((it1 + it2 + it3 + it4, rel)),
-                Err((it4, msg4)) => {
-                    // Stalled just short of the tolerance: accept when the secant iterate's
-                    // residual is below `solver.stall_tolerance`, and record it.
-                    let last = world.resource::<LastResidual>().0;
-                    if last <= s.stall_tolerance.unwrap_or(s.residual_tolerance) {
-                        world.resource_mut::<StalledIncrements>().0 += 1;
-                        Ok((it1 + it2 + it3 + it4, last))
-                    } else {
-                        Err((it1 + it2 + it3 + it4, format!("{msg}; secant fallback: {msg4}")))
-                    }
-                }
+                Err((it4, msg4)) => match accept_best(world, s) {
+                    Some(rel) => Ok((it1 + it2 + it3 + it4, rel)),
+                    None => Err((it1 + it2 + it3 + it4, format!("{msg}; secant fallback: {msg4}"))),
+                },
             }
         }
     }
+}
+
+/// The stall rule: when every Newton phase failed, accept the best iterate of the attempt if its
+/// relative residual is below `solver.stall_tolerance` (restored and re-evaluated, and counted
+/// in [`StalledIncrements`]). Returns its residual, or None.
+fn accept_best(world: &mut World, s: &crate::config::SolverConfig) -> Option<f64> {
+    let tol = s.stall_tolerance?;
+    let best = world.resource::<BestIterate>().clone();
+    if !(best.rel <= tol) || best.u.is_empty() {
+        return None;
+    }
+    world.resource_mut::<Dofs>().u.copy_from_slice(&best.u);
+    let (r, fref) = evaluate(world);
+    let scale = world.resource::<LastResidual>().1;
+    let rel = norm(&r) / fref.max(0.1 * scale).max(1e-12);
+    let mut lr = world.resource_mut::<LastResidual>();
+    lr.0 = rel;
+    lr.1 = lr.1.max(fref);
+    world.resource_mut::<StalledIncrements>().0 += 1;
+    Some(rel)
 }
 
 /// Newton–Raphson at fixed load. With `predictor`, the first iteration is the tangent predictor
@@ -304,6 +329,12 @@ fn newton(
         let scale = world.resource::<LastResidual>().1;
         let rel = rn / fref.max(0.1 * scale).max(1e-12);
         world.resource_mut::<LastResidual>().0 = rel;
+        if s.stall_tolerance.is_some_and(|t| rel <= t) && rel < world.resource::<BestIterate>().rel {
+            let u = world.resource::<Dofs>().u.clone();
+            let mut best = world.resource_mut::<BestIterate>();
+            best.rel = rel;
+            best.u = u;
+        }
         if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
             let mut qi = world.query::<&crate::components::InterfacePoints>();
             let fi: usize = qi
@@ -357,6 +388,28 @@ fn newton(
                 r_new = r2;
                 f_new = f2;
             }
+        }
+        // Near convergence a full step that raises the residual is the sign of a point hopping
+        // between two branches of a law (contact/opening, loading/unloading): the iterates then
+        // cycle. Backtrack along the correction (α = ½, ¼) and keep the smallest residual.
+        let rel_old = rn / fref.max(0.1 * world.resource::<LastResidual>().1).max(1e-12);
+        if rel_old < 1e-3 && norm(&r_new) > rn {
+            let mut best = (norm(&r_new), alpha);
+            let mut at = alpha;
+            for trial in [0.5 * alpha, 0.25 * alpha] {
+                add_free(world, &b, trial - at);
+                at = trial;
+                let (r2, _) = evaluate(world);
+                let n2 = norm(&r2);
+                if n2 < best.0 {
+                    best = (n2, trial);
+                }
+            }
+            add_free(world, &b, best.1 - at);
+            alpha = best.1;
+            let (r2, f2) = evaluate(world);
+            r_new = r2;
+            f_new = f2;
         }
         // Energy norm of the new residual along the last correction (no lag: the test applies
         // to the iterate just computed).
