@@ -23,11 +23,13 @@ pub mod model;
 pub mod output;
 pub mod pipeline;
 pub mod plasticity;
+pub mod plot;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
 pub mod resources;
 pub mod run;
 pub mod solver;
+pub mod validate;
 
 #[path = "../systems/mod.rs"]
 pub mod systems;

@@ -1,4 +1,4 @@
-//! `afem` command line: `afem run CASE.toml`, `afem check CASE.toml`.
+//! `afem` command line: `afem run CASE.toml`, `afem check CASE.toml`, `afem validate OUT_DIR`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -45,6 +45,15 @@ enum Command {
         #[arg(long)]
         element_size: Option<f64>,
     },
+    /// Compare a finished (or stopped) DNT run with the test: prints the table and writes
+    /// validation.md and the SVG plots into the run's folder.
+    Validate {
+        /// The run's output folder (holding summary.json and history.csv).
+        out: PathBuf,
+        /// Targets file (default assets/reference/dnt_targets.toml of the source tree).
+        #[arg(long)]
+        targets: Option<PathBuf>,
+    },
     /// Validate a case and print mesh and dof counts, element size against cohesive-zone lengths.
     Check {
         /// Case file (TOML).
@@ -65,6 +74,20 @@ fn load(path: &PathBuf) -> Result<CaseConfig, ExitCode> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
+        Command::Validate { out, targets } => {
+            let targets = targets.unwrap_or_else(afem::validate::default_targets);
+            match afem::validate::validate_dir(&out, &targets) {
+                Ok(r) => {
+                    print!("{}", afem::validate::markdown(&r));
+                    println!("wrote {}", out.join("validation.md").display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("afem: {e}");
+                    ExitCode::from(EXIT_INPUT)
+                }
+            }
+        }
         Command::Check { case } => {
             let case = match load(&case) {
                 Ok(c) => c,
@@ -175,6 +198,14 @@ fn main() -> ExitCode {
                         s.termination,
                         out_dir.display()
                     );
+                    // DNT runs: the validation table and plots, also for a stopped run.
+                    let targets = afem::validate::default_targets();
+                    if matches!(case.geometry, afem::config::GeometryConfig::Dnt { .. }) && targets.exists() {
+                        match afem::validate::validate_dir(&out_dir, &targets) {
+                            Ok(r) => print!("{}", afem::validate::markdown(&r)),
+                            Err(e) => eprintln!("afem: validation report: {e}"),
+                        }
+                    }
                     if o.termination.is_success() {
                         ExitCode::SUCCESS
                     } else {

@@ -235,6 +235,9 @@ pub struct Measures {
     pub cut_elements: usize,
     /// Split length past peak traction (mm).
     pub split_open_length_mm: f64,
+    /// Largest element-averaged fibre strain ε11 of the ply elements over a delaminated interface
+    /// point (any failed point in the interface element of the same quad) (-).
+    pub max_fibre_strain_delaminated: f64,
 }
 
 /// The run's accumulated results.

@@ -117,6 +117,9 @@ pub struct Summary {
     pub transverse_crack_density_per_mm: f64,
     /// Delamination wedge angle at the peak (degrees).
     pub delamination_wedge_angle_deg: f64,
+    /// Largest fibre strain ε11 of a ply element over delaminated interface, on the increments up
+    /// to and including the peak (-).
+    pub max_fibre_strain_in_delaminated_zone: f64,
     /// Model facts.
     pub model: ModelReport,
 }
@@ -189,6 +192,14 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         split_length_at_peak_mm: peak_row.map(|r| r.split_length_mm).unwrap_or(0.0),
         transverse_crack_density_per_mm: peak_row.map(|r| r.transverse_crack_density_per_mm).unwrap_or(0.0),
         delamination_wedge_angle_deg: peak_row.map(|r| r.delamination_angle_deg).unwrap_or(0.0),
+        max_fibre_strain_in_delaminated_zone: {
+            let upto = h
+                .rows
+                .iter()
+                .position(|r| r.nominal_stress_mpa >= h.peak_stress)
+                .map_or(h.rows.len(), |i| i + 1);
+            h.rows[..upto].iter().map(|r| r.max_fibre_strain_delaminated).fold(0.0, f64::max)
+        },
         stalled_attempts: world.resource::<crate::systems::solve::StalledIncrements>().0,
         dofs_end: world.resource::<Dofs>().map.n_dofs,
         cracks: h.rows.last().map(|r| r.cracks).unwrap_or(0),

@@ -30,6 +30,7 @@ pub fn measure_response(
         &PlyIntegration,
         &EnergyState,
         &crate::components::FibreRupture,
+        &crate::components::ElementAverage,
     )>,
     interfaces: Query<(&InterfaceElement, &InterfacePoints, &EnergyState)>,
 ) {
@@ -59,7 +60,7 @@ pub fn measure_response(
     let (mut stored, mut plastic, mut ex, mut ey, mut vol) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let nodes = &mesh.mesh.nodes;
     let (mut rupture_energy, mut ruptures) = (0.0, 0usize);
-    for (el, ip, e, fr) in plies.iter() {
+    for (el, ip, e, fr, _) in plies.iter() {
         stored += e.stored;
         plastic += e.dissipated;
         if fr.ruptured {
@@ -94,6 +95,17 @@ pub fn measure_response(
             }
         }
     }
+    let mut delaminated_quads: Vec<usize> = interfaces
+        .iter()
+        .filter(|(_, ip, _)| ip.trial.iter().any(|p| p.failed))
+        .map(|(ie, _, _)| ie.quad)
+        .collect();
+    delaminated_quads.sort_unstable();
+    let max_fibre_strain_delaminated = plies
+        .iter()
+        .filter(|(el, ..)| delaminated_quads.binary_search(&el.quad).is_ok())
+        .map(|(.., avg)| avg.strain_local[0])
+        .fold(0.0, f64::max);
     let dissipated = plastic + delam + rupture_energy;
     let stress = f / (mesh.modelled_width * mesh.thickness);
     *m = Measures {
@@ -123,6 +135,7 @@ pub fn measure_response(
         nominal_strain_x: ex / vol.max(1e-300),
         nominal_strain_y: ey / vol.max(1e-300),
         prescribed_forces: forces,
+        max_fibre_strain_delaminated,
         ..Default::default()
     };
 }

@@ -1,0 +1,427 @@
+//! Validation report of a DNT run against the test (`afem validate OUT_DIR`): reads the run's
+//! `summary.json` and `history.csv` and the targets file (`assets/reference/dnt_targets.toml`),
+//! prints and writes `validation.md` (quantity, target, result, pass/fail) and the plots
+//! `stress_displacement.svg`, `split_length.svg`, `crack_density.svg` and `delaminated_area.svg`
+//! with the target bands drawn in.
+//!
+//! Definitions (DESIGN.md 5.1): ultimate strength = the peak nominal stress, counted only when the
+//! run ended by the load drop; split initiation = the stress at which the split first exceeds
+//! 0.5 mm, as a fraction of the ultimate strength; density and wedge angle at the peak; the curve's
+//! nonlinearity up to the peak = its secant modulus at the peak over the initial modulus; energy
+//! balance = the largest |W − U − D| / W over the run. A run that did not reach ultimate failure
+//! is reported against the targets for what it reached, with each strength-dependent quantity
+//! marked "not reached".
+
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::plot::{Band, Plot};
+
+/// Errors of the validation command; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ValidateError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A file's content is not what a run writes.
+    #[error("{path}: {message}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// One row of the report.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Check {
+    /// Quantity.
+    pub quantity: String,
+    /// Target, as text.
+    pub target: String,
+    /// Result, as text.
+    pub result: String,
+    /// Passed (None: not reached by the run).
+    pub pass: Option<bool>,
+}
+
+/// The report.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ValidationReport {
+    /// Case name.
+    pub case: String,
+    /// How the run ended.
+    pub termination: String,
+    /// Whether the run reached ultimate failure (the load drop).
+    pub ultimate_failure_reached: bool,
+    /// The rows.
+    pub checks: Vec<Check>,
+}
+
+/// The columns of `history.csv` by name.
+pub struct HistoryTable {
+    /// Column name → values per row.
+    pub columns: HashMap<String, Vec<f64>>,
+    /// Rows.
+    pub rows: usize,
+}
+
+impl HistoryTable {
+    /// Reads a `history.csv`.
+    pub fn read(path: &Path) -> Result<Self, ValidateError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ValidateError::Io {
+            path: path.into(),
+            source,
+        })?;
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .ok_or_else(|| ValidateError::Format {
+                path: path.into(),
+                message: "empty file (no header)".into(),
+            })?
+            .split(',')
+            .map(|s| s.trim().to_string())
+            .collect();
+        let mut columns: HashMap<String, Vec<f64>> = header.iter().map(|h| (h.clone(), Vec::new())).collect();
+        let mut rows = 0;
+        for (k, line) in lines.enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            let cells: Vec<&str> = line.split(',').collect();
+            if cells.len() != header.len() {
+                // A row cut short by a killed run: everything before it is kept.
+                if k > 0 {
+                    break;
+                }
+                return Err(ValidateError::Format {
+                    path: path.into(),
+                    message: format!("row {} has {} cells, the header {}", k + 2, cells.len(), header.len()),
+                });
+            }
+            for (h, c) in header.iter().zip(cells) {
+                let v = c.trim().parse::<f64>().map_err(|_| ValidateError::Format {
+                    path: path.into(),
+                    message: format!("row {}, column {h}: {c:?} is not a number", k + 2),
+                })?;
+                columns.get_mut(h).expect("header column").push(v);
+            }
+            rows += 1;
+        }
+        Ok(Self { columns, rows })
+    }
+
+    /// A column, or an error naming it.
+    pub fn col(&self, name: &str, path: &Path) -> Result<&[f64], ValidateError> {
+        self.columns
+            .get(name)
+            .map(|v| v.as_slice())
+            .ok_or_else(|| ValidateError::Format {
+                path: path.into(),
+                message: format!("missing column {name}"),
+            })
+    }
+}
+
+fn range(t: &toml::Table, key: &str, path: &Path) -> Result<[f64; 2], ValidateError> {
+    let v = t
+        .get("targets")
+        .and_then(|x| x.get(key))
+        .and_then(|x| x.as_array())
+        .ok_or_else(|| ValidateError::Format {
+            path: path.into(),
+            message: format!("targets.{key} must be a [low, high] array"),
+        })?;
+    let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
+    match (v.first().and_then(num), v.get(1).and_then(num)) {
+        (Some(a), Some(b)) if v.len() == 2 && a <= b => Ok([a, b]),
+        _ => Err(ValidateError::Format {
+            path: path.into(),
+            message: format!("targets.{key} must be a [low, high] array with low ≤ high"),
+        }),
+    }
+}
+
+fn within(v: f64, r: [f64; 2]) -> bool {
+    v >= r[0] && v <= r[1]
+}
+
+/// The default targets file of the repository.
+pub fn default_targets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/reference/dnt_targets.toml")
+}
+
+/// Builds the report of the run in `out` against `targets`, writes `validation.md` and the plots
+/// into `out`, and returns the report.
+pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, ValidateError> {
+    let tpath = targets.to_path_buf();
+    let ttext = std::fs::read_to_string(&tpath).map_err(|source| ValidateError::Io {
+        path: tpath.clone(),
+        source,
+    })?;
+    let t: toml::Table = toml::from_str(&ttext).map_err(|e| ValidateError::Format {
+        path: tpath.clone(),
+        message: e.to_string(),
+    })?;
+    let spath = out.join("summary.json");
+    let stext = std::fs::read_to_string(&spath).map_err(|source| ValidateError::Io {
+        path: spath.clone(),
+        source,
+    })?;
+    let s: serde_json::Value = serde_json::from_str(&stext).map_err(|e| ValidateError::Format {
+        path: spath.clone(),
+        message: e.to_string(),
+    })?;
+    let num = |k: &str| -> Result<f64, ValidateError> {
+        s.get(k).and_then(|v| v.as_f64()).ok_or_else(|| ValidateError::Format {
+            path: spath.clone(),
+            message: format!("missing number {k}"),
+        })
+    };
+    let hpath = out.join("history.csv");
+    let h = HistoryTable::read(&hpath)?;
+    let stress = h.col("nominal_stress_mpa", &hpath)?;
+    let gauge = h.col("gauge_displacement_mm", &hpath)?;
+    let split = h.col("split_length_mm", &hpath)?;
+    let density = h.col("transverse_crack_density_per_mm", &hpath)?;
+    let delam = h.col("delaminated_area_mm2", &hpath)?;
+    let balance = h.col("energy_balance_error", &hpath)?;
+
+    let termination = s.get("termination").and_then(|v| v.as_str()).unwrap_or("").to_string();
+    let failed = termination.starts_with("ultimate failure");
+    let case = s.get("case").and_then(|v| v.as_str()).unwrap_or("").to_string();
+    let peak = num("peak_nominal_stress_mpa")?;
+    let _ = num("initial_modulus_mpa")?;
+    let mut checks = Vec::new();
+    let fmt_r = |r: [f64; 2], unit: &str| format!("{}–{}{unit}", r[0], r[1]);
+
+    let r = range(&t, "ultimate_strength_mpa", &tpath)?;
+    checks.push(Check {
+        quantity: "ultimate strength".into(),
+        target: fmt_r(r, " MPa"),
+        result: if failed {
+            format!("{peak:.1} MPa")
+        } else {
+            format!("not reached (peak so far {peak:.1} MPa)")
+        },
+        pass: failed.then(|| within(peak, r)),
+    });
+
+    let r = range(&t, "split_initiation_fraction", &tpath)?;
+    let si = num("split_initiation_stress_mpa")?;
+    checks.push(Check {
+        quantity: "split initiation (split > 0.5 mm) / ultimate strength".into(),
+        target: fmt_r(r, ""),
+        result: match (si > 0.0, failed) {
+            (false, _) => "no split longer than 0.5 mm".into(),
+            (true, true) => format!("{si:.1} MPa / {peak:.1} MPa = {:.3}", si / peak),
+            (true, false) => format!("{si:.1} MPa (strength not reached)"),
+        },
+        pass: if si > 0.0 && failed {
+            Some(within(si / peak, r))
+        } else if si > 0.0 {
+            None
+        } else {
+            Some(false)
+        },
+    });
+
+    let decreases = split.windows(2).filter(|w| w[1] < w[0] - 1e-9).count();
+    checks.push(Check {
+        quantity: "split grows monotonically with load".into(),
+        target: "no decrease between increments".into(),
+        result: format!(
+            "{} decreases over {} increments; final {:.2} mm",
+            decreases,
+            h.rows,
+            split.last().copied().unwrap_or(0.0)
+        ),
+        pass: Some(decreases == 0),
+    });
+
+    let r = range(&t, "delamination_wedge_angle_deg", &tpath)?;
+    let wedge = num("delamination_wedge_angle_deg")?;
+    checks.push(Check {
+        quantity: "delamination wedge angle at the peak".into(),
+        target: fmt_r(r, "°"),
+        result: format!("{wedge:.2}°{}", if failed { "" } else { " (peak so far)" }),
+        pass: failed.then(|| within(wedge, r)),
+    });
+
+    let r = range(&t, "transverse_crack_density_per_mm", &tpath)?;
+    let dens = num("transverse_crack_density_per_mm")?;
+    checks.push(Check {
+        quantity: "transverse crack density along the split at the peak".into(),
+        target: fmt_r(r, " /mm"),
+        result: format!("{dens:.2} /mm{}", if failed { "" } else { " (peak so far)" }),
+        pass: failed.then(|| within(dens, r)),
+    });
+
+    let r = range(&t, "secant_to_initial_modulus_at_peak", &tpath)?;
+    let ipk = (0..stress.len()).fold(0, |b, i| if stress[i] > stress[b] { i } else { b });
+    let u = h.col("applied_displacement_mm", &hpath)?;
+    // Secant stiffness σ/U at the peak over that of the first increment (the initial modulus of
+    // the summary is the same first-increment secant, divided by the modelled length).
+    let k = |i: usize| if u[i] > 0.0 { stress[i] / u[i] } else { 0.0 };
+    let ratio = if !stress.is_empty() && k(0) > 0.0 { k(ipk) / k(0) } else { 0.0 };
+    checks.push(Check {
+        quantity: "stress–displacement: secant stiffness at the peak / initial".into(),
+        target: fmt_r(r, ""),
+        result: format!(
+            "{ratio:.3} (peak at U = {:.3} mm){}",
+            u.get(ipk).copied().unwrap_or(0.0),
+            if failed { "" } else { ", peak so far" }
+        ),
+        pass: Some(within(ratio, r)),
+    });
+
+    let r = range(&t, "max_energy_balance_error", &tpath)?;
+    let worst = balance.iter().copied().fold(0.0, f64::max);
+    checks.push(Check {
+        quantity: "energy balance: largest (W − U − D)/W over the increments, in magnitude".into(),
+        target: format!("≤ {:.1} %", 100.0 * r[1]),
+        result: format!("{:.3} %", 100.0 * worst),
+        pass: Some(within(worst, r)),
+    });
+
+    if let Some(eps) = t.get("targets").and_then(|x| x.get("fibre_rupture_strain")).and_then(|x| x.as_float()) {
+        let m = s.get("max_fibre_strain_in_delaminated_zone").and_then(|v| v.as_f64());
+        checks.push(Check {
+            quantity: "largest 0° fibre strain in the delaminated zone".into(),
+            target: format!("< {eps} until final failure"),
+            result: m.map_or("not measured".into(), |m| format!("{m:.4}")),
+            pass: m.map(|m| m < eps),
+        });
+    }
+
+    let report = ValidationReport {
+        case,
+        termination,
+        ultimate_failure_reached: failed,
+        checks,
+    };
+    write_markdown(out, &report)?;
+    write_plots(out, &t, &tpath, stress, gauge, split, density, delam)?;
+    Ok(report)
+}
+
+/// The report as a Markdown table.
+pub fn markdown(r: &ValidationReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Validation: {}\n", r.case);
+    let _ = writeln!(s, "Run: {}.\n", r.termination);
+    if !r.ultimate_failure_reached {
+        let _ = writeln!(
+            s,
+            "The run did not reach ultimate failure: quantities defined at the peak are given for the \
+             largest load reached and marked \"not reached\".\n"
+        );
+    }
+    let _ = writeln!(s, "| quantity | target | result | pass |\n| --- | --- | --- | --- |");
+    for c in &r.checks {
+        let p = match c.pass {
+            Some(true) => "pass",
+            Some(false) => "FAIL",
+            None => "not reached",
+        };
+        let _ = writeln!(s, "| {} | {} | {} | {p} |", c.quantity, c.target, c.result);
+    }
+    let _ = writeln!(
+        s,
+        "\nPlots: stress_displacement.svg, split_length.svg, crack_density.svg, delaminated_area.svg."
+    );
+    s
+}
+
+fn write(path: PathBuf, text: &str) -> Result<(), ValidateError> {
+    std::fs::write(&path, text).map_err(|source| ValidateError::Io { path, source })
+}
+
+fn write_markdown(out: &Path, r: &ValidationReport) -> Result<(), ValidateError> {
+    write(out.join("validation.md"), &markdown(r))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_plots(
+    out: &Path,
+    t: &toml::Table,
+    tpath: &Path,
+    stress: &[f64],
+    gauge: &[f64],
+    split: &[f64],
+    density: &[f64],
+    delam: &[f64],
+) -> Result<(), ValidateError> {
+    let strength = range(t, "ultimate_strength_mpa", tpath)?;
+    let init = range(t, "split_initiation_fraction", tpath)?;
+    let dens = range(t, "transverse_crack_density_per_mm", tpath)?;
+    let pts = |x: &[f64], y: &[f64]| -> Vec<[f64; 2]> {
+        std::iter::once([0.0, 0.0]).chain(x.iter().zip(y).map(|(a, b)| [*a, *b])).collect()
+    };
+    let blue = "#1f5fbf".to_string();
+    let strength_band = Band::Y(strength[0], strength[1], "test: ultimate strength".into());
+    let plots = [
+        (
+            "stress_displacement.svg",
+            Plot {
+                title: "Nominal stress against gauge displacement".into(),
+                x_label: "gauge displacement (mm)".into(),
+                y_label: "nominal stress (MPa)".into(),
+                series: vec![("afem".into(), blue.clone(), pts(gauge, stress))],
+                bands: vec![strength_band],
+            },
+        ),
+        (
+            "split_length.svg",
+            Plot {
+                title: "Split length against nominal stress".into(),
+                x_label: "nominal stress (MPa)".into(),
+                y_label: "split length (mm)".into(),
+                series: vec![("afem".into(), blue.clone(), pts(stress, split))],
+                bands: vec![
+                    Band::X(
+                        init[0] * strength[0],
+                        init[1] * strength[1],
+                        "test: split initiation".into(),
+                    ),
+                    Band::X(strength[0], strength[1], "test: strength".into()),
+                ],
+            },
+        ),
+        (
+            "crack_density.svg",
+            Plot {
+                title: "Transverse crack density along the split".into(),
+                x_label: "nominal stress (MPa)".into(),
+                y_label: "cracks per mm of split".into(),
+                series: vec![("afem".into(), blue.clone(), pts(stress, density))],
+                bands: vec![
+                    Band::Y(dens[0], dens[1], "target at the peak".into()),
+                    Band::X(strength[0], strength[1], "test: strength".into()),
+                ],
+            },
+        ),
+        (
+            "delaminated_area.svg",
+            Plot {
+                title: "Delaminated area (D ≥ 1)".into(),
+                x_label: "nominal stress (MPa)".into(),
+                y_label: "area (mm²)".into(),
+                series: vec![("afem".into(), blue, pts(stress, delam))],
+                bands: vec![Band::X(strength[0], strength[1], "test: strength".into())],
+            },
+        ),
+    ];
+    for (name, p) in plots {
+        write(out.join(name), &p.to_svg())?;
+    }
+    Ok(())
+}

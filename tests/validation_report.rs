@@ -1,0 +1,75 @@
+//! The validation report (`afem validate`, issue 6 item 4) of a shortened DNT run
+//! (`assets/dnt_baseline.toml`, le = 0.4 mm, 8 increments to U = 0.2 mm, which is far below
+//! ultimate failure).
+//!
+//! Reference: the targets file `assets/reference/dnt_targets.toml` and the definitions of
+//! DESIGN.md 5.1. What must hold (exact, they are definitions):
+//! * a run that did not reach the load drop reports the strength-dependent rows "not reached",
+//!   never pass;
+//! * the energy-balance row passes exactly when the summary's worst error is ≤ 1 %;
+//! * the secant-stiffness row equals (σ/U at the peak)/(σ/U at the first increment) from
+//!   history.csv (to the 3 printed digits), at most 1 since damage only softens;
+//! * the plots exist, are SVG documents, and hold the experimental strength band;
+//! * a missing or short history gives an error naming the file, never a panic.
+
+use std::path::Path;
+
+use afem::config::CaseConfig;
+use afem::run::{run_case, RunOptions};
+use afem::validate::{default_targets, validate_dir, HistoryTable, ValidateError};
+
+#[test]
+fn report_of_a_stopped_run() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let mut case = CaseConfig::load(&path).unwrap();
+    case.mesh.element_size = 0.4;
+    case.load.max_displacement = 0.2;
+    case.load.increments = 8;
+    let dir = std::env::temp_dir().join(format!("afem_validation_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut opts = RunOptions::in_memory(1);
+    opts.out_dir = Some(dir.clone());
+    let o = run_case(&case, &opts, |_| {}).unwrap();
+    assert!(o.termination.is_success());
+    let r = validate_dir(&dir, &default_targets()).unwrap();
+    assert!(!r.ultimate_failure_reached, "U = 0.2 mm is far below failure");
+    let row = |q: &str| r.checks.iter().find(|c| c.quantity.starts_with(q)).unwrap_or_else(|| panic!("row {q}"));
+    assert_eq!(row("ultimate strength").pass, None);
+    assert_eq!(row("delamination wedge").pass, None);
+    assert_eq!(row("transverse crack density").pass, None);
+    let worst = o.summary.max_energy_balance_error;
+    assert_eq!(row("energy balance").pass, Some(worst <= 0.01), "worst {worst}");
+
+    let h = HistoryTable::read(&dir.join("history.csv")).unwrap();
+    let s = h.col("nominal_stress_mpa", &dir).unwrap();
+    let u = h.col("applied_displacement_mm", &dir).unwrap();
+    let ipk = (0..s.len()).fold(0, |b, i| if s[i] > s[b] { i } else { b });
+    let ratio = (s[ipk] / u[ipk]) / (s[0] / u[0]);
+    let shown = row("stress–displacement").result.clone();
+    assert!(shown.starts_with(&format!("{ratio:.3}")), "{shown} vs {ratio}");
+    // Damage only softens: the secant stiffness cannot exceed the initial one; by U = 0.2 mm the
+    // split has started (measured 0.990).
+    assert!(ratio <= 1.0 + 1e-9 && ratio > 0.95, "secant/initial {ratio}");
+
+    let md = std::fs::read_to_string(dir.join("validation.md")).unwrap();
+    assert_eq!(md.matches("\n| ").count(), r.checks.len() + 2, "one table row per check (+ header and rule):\n{md}");
+    for name in ["stress_displacement", "split_length", "crack_density", "delaminated_area"] {
+        let svg = std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{name}");
+        assert!(svg.contains("test: "), "{name} shows a test band");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn missing_history_names_the_file() {
+    let dir = std::env::temp_dir().join(format!("afem_validation_missing_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("summary.json"), "{\"case\": \"x\", \"peak_nominal_stress_mpa\": 1.0, \"initial_modulus_mpa\": 1.0, \"termination\": \"reached U_max\", \"split_initiation_stress_mpa\": 0, \"delamination_wedge_angle_deg\": 0, \"transverse_crack_density_per_mm\": 0}").unwrap();
+    let e = validate_dir(&dir, &default_targets()).unwrap_err();
+    assert!(matches!(&e, ValidateError::Io { path, .. } if path.ends_with("history.csv")), "{e}");
+    std::fs::write(dir.join("history.csv"), "increment,nominal_stress_mpa\n1,abc\n").unwrap();
+    let e = validate_dir(&dir, &default_targets()).unwrap_err();
+    assert!(e.to_string().contains("history.csv") && e.to_string().contains("abc"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
