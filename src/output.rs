@@ -98,3 +98,36 @@ impl CsvSink {
         Ok(())
     }
 }
+
+/// `patterns.jsonl`: one JSON line per converged increment with the damage pattern, for the crack
+/// pattern plots of the validation report. Each line:
+/// `{"increment": n, "stress": σ (MPa), "segments": [[ply, kind, ax, ay, bx, by, D], ...],
+/// "interfaces": [[x0, y0, x1, y1, x2, y2, x3, y3, state], ...]}` with kind 0 transverse,
+/// 1 splitting, 2 off-axis; D the largest cohesive failure index of the segment; interface state
+/// 2 for an element with a failed point (delaminated), 1 for one with 0 < D < 1 (process zone);
+/// intact interface elements are left out.
+#[derive(Resource, Default)]
+pub struct PatternSink {
+    /// Open file.
+    pub file: Option<std::fs::File>,
+    /// Path.
+    pub path: PathBuf,
+}
+
+impl PatternSink {
+    /// Creates `dir/patterns.jsonl`.
+    pub fn create(dir: &Path) -> std::io::Result<Self> {
+        let path = dir.join("patterns.jsonl");
+        let file = std::fs::File::create(&path)?;
+        Ok(Self { file: Some(file), path })
+    }
+
+    /// Appends one line and flushes it.
+    pub fn write_line(&mut self, line: &str) -> std::io::Result<()> {
+        if let Some(f) = self.file.as_mut() {
+            writeln!(f, "{line}")?;
+            f.flush()?;
+        }
+        Ok(())
+    }
+}

@@ -7,7 +7,7 @@
 //!   Stage::Equilibrium   solve_equilibrium ──runs──▶ NewtonStage::Evaluate  assemble_plies, assemble_segments, assemble_interfaces
 //!   Stage::Measure       measure_response            NewtonStage::Scatter   scatter_global
 //!   Stage::Commit        commit_state    (if converged)
-//!   Stage::Log           log_history, log_rerun (if converged)
+//!   Stage::Log           log_history, log_crack_pattern, log_rerun (if converged)
 //!                                                  DamageRound schedule (after each equilibrium)
 //!                                                    DamageStage::EvaluateStress  evaluate_stress
 //!                                                    DamageStage::FibreRupture    check_fibre_rupture
@@ -103,7 +103,7 @@ pub fn add_schedules(world: &mut World) {
             .chain()
             .in_set(Stage::Measure),
         systems::commit::commit_state.in_set(Stage::Commit),
-        (systems::output::log_history, systems::output::log_rerun)
+        (systems::output::log_history, systems::output::log_crack_pattern, systems::output::log_rerun)
             .chain()
             .in_set(Stage::Log),
     ));

@@ -232,6 +232,9 @@ pub fn run_case_with(
         std::fs::create_dir_all(dir).map_err(|e| out_err(dir, e))?;
         let csv = CsvSink::create(dir).map_err(|e| out_err(&dir.join("history.csv"), e))?;
         world.insert_resource(csv);
+        let patterns =
+            crate::output::PatternSink::create(dir).map_err(|e| out_err(&dir.join("patterns.jsonl"), e))?;
+        world.insert_resource(patterns);
         #[cfg(feature = "rerun")]
         if opts.rerun && case.output.rerun {
             let path = dir.join(format!("{}.rrd", case.name));

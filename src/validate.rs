@@ -310,6 +310,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
     };
     write_markdown(out, &report)?;
     write_plots(out, &t, &tpath, stress, gauge, split, density, delam)?;
+    write_patterns(out, &t, peak)?;
     Ok(report)
 }
 
@@ -336,7 +337,9 @@ pub fn markdown(r: &ValidationReport) -> String {
     }
     let _ = writeln!(
         s,
-        "\nPlots: stress_displacement.svg, split_length.svg, crack_density.svg, delaminated_area.svg."
+        "\nPlots: stress_displacement.svg, split_length.svg, crack_density.svg, delaminated_area.svg; \
+         crack patterns at 25, 65 and 100 % of the peak load: crack_pattern_25.svg, crack_pattern_65.svg, \
+         crack_pattern_100.svg (from patterns.jsonl)."
     );
     s
 }
@@ -424,4 +427,151 @@ fn write_plots(
         write(out.join(name), &p.to_svg())?;
     }
     Ok(())
+}
+
+/// One increment of `patterns.jsonl`.
+#[derive(serde::Deserialize)]
+struct PatternLine {
+    increment: usize,
+    stress: f64,
+    segments: Vec<[f64; 7]>,
+    interfaces: Vec<[f64; 9]>,
+}
+
+/// Crack-pattern plots at 25, 65 and 100 % of the peak load: for each fraction the last
+/// increment up to the peak whose stress does not exceed it. Two panels (ply 0 and ply 1) of
+/// the notch region; segments coloured by kind (transverse blue, splitting red, off-axis green),
+/// faded while their damage is below 1; interfaces drawn under both panels (delaminated dark grey,
+/// process zone light grey). Silently skipped when the run wrote no `patterns.jsonl`.
+fn write_patterns(out: &Path, t: &toml::Table, peak: f64) -> Result<(), ValidateError> {
+    let path = out.join("patterns.jsonl");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(());
+    };
+    let mut lines = Vec::new();
+    for (k, l) in text.lines().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<PatternLine>(l) {
+            Ok(p) => lines.push(p),
+            // A line cut short by a killed run ends the file.
+            Err(_) if k + 1 == text.lines().count() => break,
+            Err(e) => {
+                return Err(ValidateError::Format {
+                    path,
+                    message: format!("line {}: {e}", k + 1),
+                })
+            }
+        }
+    }
+    if lines.is_empty() {
+        return Ok(());
+    }
+    let g = |k: &str, d: f64| t.get("geometry").and_then(|x| x.get(k)).and_then(|x| x.as_float()).unwrap_or(d);
+    let (w, a, ang) = (g("width", 20.0), g("notch_depth", 5.0), g("notch_angle_deg", 60.0));
+    let ipk = (0..lines.len()).fold(0, |b, i| if lines[i].stress > lines[b].stress { i } else { b });
+    for pct in [25usize, 65, 100] {
+        let target = peak * pct as f64 / 100.0;
+        let pick = (0..=ipk).rev().find(|&i| lines[i].stress <= target * (1.0 + 1e-12)).unwrap_or(0);
+        let svg = pattern_svg(&lines[pick], pct, w / 2.0, a, ang);
+        write(out.join(format!("crack_pattern_{pct}.svg")), &svg)?;
+    }
+    Ok(())
+}
+
+fn pattern_svg(p: &PatternLine, pct: usize, half_w: f64, a: f64, angle_deg: f64) -> String {
+    // Window: x from 0 to past the farthest damage (at least 10 mm), y over the half width.
+    let mut xmax: f64 = 10.0;
+    for s in &p.segments {
+        xmax = xmax.max(s[2] + 1.0).max(s[4] + 1.0);
+    }
+    for q in &p.interfaces {
+        xmax = xmax.max(q[0] + 1.0);
+    }
+    let xmax = xmax.min(50.0);
+    let scale = 420.0 / xmax.max(half_w);
+    let (pw, ph) = (xmax * scale, half_w * scale);
+    let (m, gap, top) = (30.0, 40.0, 50.0);
+    let width = 2.0 * pw + gap + 2.0 * m;
+    let height = ph + top + 50.0;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{:.0}" y="20" text-anchor="middle" font-size="14">Damage at {pct} % of the peak load: increment {}, {:.1} MPa</text>"#,
+        width / 2.0,
+        p.increment,
+        p.stress
+    );
+    let tip_y = half_w - a;
+    let flank_x = a * (0.5 * angle_deg).to_radians().tan();
+    for (panel, name) in [(0usize, "ply 0"), (1, "ply 1")] {
+        let ox = m + panel as f64 * (pw + gap);
+        let px = |x: f64| ox + x * scale;
+        let py = |y: f64| top + ph - y * scale;
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}">{name}</text>"#,
+            ox,
+            top - 8.0
+        );
+        for q in &p.interfaces {
+            let fill = if q[8] >= 2.0 { "#555555" } else { "#cccccc" };
+            let _ = writeln!(
+                s,
+                r#"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="{fill}"/>"#,
+                px(q[0]),
+                py(q[1]),
+                px(q[2]),
+                py(q[3]),
+                px(q[4]),
+                py(q[5]),
+                px(q[6]),
+                py(q[7])
+            );
+        }
+        // Outline with the notch: (0,0) → (xmax,0) → (xmax,W/2) → (flank_x,W/2) → tip → (0,0).
+        let _ = writeln!(
+            s,
+            r#"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="none" stroke="black"/>"#,
+            px(0.0),
+            py(0.0),
+            px(xmax),
+            py(0.0),
+            px(xmax),
+            py(half_w),
+            px(flank_x),
+            py(half_w),
+            px(0.0),
+            py(tip_y)
+        );
+        for seg in p.segments.iter().filter(|g| g[0] as usize == panel) {
+            let colour = match seg[1] as u8 {
+                0 => "#1f5fbf",
+                1 => "#d62728",
+                _ => "#2ca02c",
+            };
+            let opacity = 0.35 + 0.65 * seg[6].clamp(0.0, 1.0);
+            let _ = writeln!(
+                s,
+                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{colour}" stroke-opacity="{opacity:.2}" stroke-width="2"/>"#,
+                px(seg[2]),
+                py(seg[3]),
+                px(seg[4]),
+                py(seg[5])
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        r#"<text x="{m}" y="{:.0}">x along the load from the notch plane, 0–{xmax:.1} mm; y 0–{half_w} mm (symmetry planes at left and bottom).</text><text x="{m}" y="{:.0}">Cracks: blue transverse, red splitting, green off-axis (faded while D is below 1). Interface: dark grey delaminated, light grey process zone.</text>"#,
+        height - 26.0,
+        height - 10.0
+    );
+    s.push_str("</svg>\n");
+    s
 }

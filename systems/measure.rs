@@ -11,6 +11,32 @@ use crate::components::{
 use crate::element::physical_derivatives;
 use crate::resources::{Dofs, Equilibrium, GlobalSystem, History, LoadState, Measures, MeshGeometry, RunInfo};
 
+/// Damage state of an interface point, as the measures count it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PointState {
+    /// Before the peak traction.
+    Intact,
+    /// Softening started (a shear separation past the peak), not failed: the process zone.
+    Softening,
+    /// Failed for good (delaminated).
+    Failed,
+}
+
+/// The [`PointState`] of an interface point under its interface model.
+pub fn interface_point_state(model: &crate::resources::InterfaceModel, st: &crate::cohesive::CohesivePoint) -> PointState {
+    if st.failed {
+        return PointState::Failed;
+    }
+    match model {
+        crate::resources::InterfaceModel::Cohesive(l)
+            if st.max_separation[1] > l.modes[1].delta2() || st.max_separation[2] > l.modes[2].delta2() =>
+        {
+            PointState::Softening
+        }
+        _ => PointState::Intact,
+    }
+}
+
 /// Computes the response of the equilibrated state: reaction F, nominal stress
 /// σ = F / (modelled width · Σt), gauge displacement, energy ledger
 /// (W_ext by the trapezoid rule on the prescribed dofs), delaminated and process-zone areas.
@@ -81,17 +107,12 @@ pub fn measure_response(
         stored += e.stored;
         delam += e.dissipated;
         let xy = ie.nodes.map(|n| nodes[n]);
-        // Past-peak separations (softening started) of this interface's law.
-        let peak = match &models.0[ie.index] {
-            crate::resources::InterfaceModel::Cohesive(l) => [l.modes[1].delta2(), l.modes[2].delta2()],
-            crate::resources::InterfaceModel::Elastic { .. } => [f64::INFINITY; 2],
-        };
         for (st, pt) in ip.trial.iter().zip(&ip.points) {
             let area = pt.w * physical_derivatives(&xy, pt.xi, pt.eta).1;
-            if st.failed {
-                area_failed += area;
-            } else if st.max_separation[1] > peak[0] || st.max_separation[2] > peak[1] {
-                area_process += area;
+            match interface_point_state(&models.0[ie.index], st) {
+                PointState::Failed => area_failed += area,
+                PointState::Softening => area_process += area,
+                PointState::Intact => {}
             }
         }
     }

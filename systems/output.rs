@@ -15,6 +15,94 @@ pub fn log_history(m: Res<Measures>, eq: Res<Equilibrium>, mut csv: ResMut<CsvSi
     t.output += t0.elapsed().as_secs_f64();
 }
 
+/// Appends the damage pattern of the committed state to `patterns.jsonl` (see
+/// [`crate::output::PatternSink`]), when the file is open.
+#[allow(clippy::type_complexity)]
+pub fn log_crack_pattern(
+    m: Res<Measures>,
+    mesh: Res<crate::resources::MeshGeometry>,
+    mut sink: ResMut<crate::output::PatternSink>,
+    mut t: ResMut<StageTimers>,
+    segments: Query<(&crate::components::CohesiveSegment, &crate::components::SegmentPoints)>,
+    cracks: Query<&crate::components::CrackInstance>,
+    interfaces: Query<(&crate::components::InterfaceElement, &crate::components::InterfacePoints)>,
+    models: Res<crate::resources::InterfaceModels>,
+) {
+    use crate::systems::measure::{interface_point_state, PointState};
+    use std::fmt::Write as _;
+    if sink.file.is_none() {
+        return;
+    }
+    let t0 = std::time::Instant::now();
+    let mut line = format!("{{\"increment\":{},\"stress\":{},\"segments\":[", m.increment, m.nominal_stress_mpa);
+    let mut rows: Vec<(usize, u8, [f64; 4], f64)> = segments
+        .iter()
+        .map(|(seg, pts)| {
+            let kind = match cracks.get(seg.crack).map(|c| c.kind) {
+                Ok(crate::components::CrackKind::Transverse) => 0,
+                Ok(crate::components::CrackKind::Splitting) => 1,
+                _ => 2,
+            };
+            let d = pts.out.iter().map(|o| o.damage).fold(0.0, f64::max).min(1.0);
+            (seg.ply_index, kind, [seg.a[0], seg.a[1], seg.b[0], seg.b[1]], d)
+        })
+        .collect();
+    // A fixed order (entity iteration order may differ between runs of different histories).
+    rows.sort_by(|a, b| (a.0, a.2[0], a.2[1]).partial_cmp(&(b.0, b.2[0], b.2[1])).unwrap_or(std::cmp::Ordering::Equal));
+    for (k, (ply, kind, p, d)) in rows.iter().enumerate() {
+        let _ = write!(
+            line,
+            "{}[{ply},{kind},{:.5},{:.5},{:.5},{:.5},{:.3}]",
+            if k > 0 { "," } else { "" },
+            p[0],
+            p[1],
+            p[2],
+            p[3],
+            d
+        );
+    }
+    line.push_str("],\"interfaces\":[");
+    let mut first = true;
+    let mut quads: Vec<(usize, u8)> = interfaces
+        .iter()
+        .filter_map(|(ie, ip)| {
+            let states: Vec<PointState> =
+                ip.trial.iter().map(|p| interface_point_state(&models.0[ie.index], p)).collect();
+            if states.contains(&PointState::Failed) {
+                Some((ie.quad, 2))
+            } else if states.contains(&PointState::Softening) {
+                Some((ie.quad, 1))
+            } else {
+                None
+            }
+        })
+        .collect();
+    quads.sort_unstable();
+    for (q, state) in quads {
+        let xy = mesh.mesh.quads[q].map(|n| mesh.mesh.nodes[n]);
+        let _ = write!(
+            line,
+            "{}[{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{state}]",
+            if first { "" } else { "," },
+            xy[0][0],
+            xy[0][1],
+            xy[1][0],
+            xy[1][1],
+            xy[2][0],
+            xy[2][1],
+            xy[3][0],
+            xy[3][1]
+        );
+        first = false;
+    }
+    line.push_str("]}");
+    if let Err(e) = sink.write_line(&line) {
+        eprintln!("afem: cannot write {}: {e}", sink.path.display());
+        sink.file = None;
+    }
+    t.output += t0.elapsed().as_secs_f64();
+}
+
 /// Logs the increment to the Rerun recording, when one is open.
 #[cfg(feature = "rerun")]
 pub fn log_rerun(world: &mut World) {

@@ -10,6 +10,8 @@
 //! * the secant-stiffness row equals (σ/U at the peak)/(σ/U at the first increment) from
 //!   history.csv (to the 3 printed digits), at most 1 since damage only softens;
 //! * the plots exist, are SVG documents, and hold the experimental strength band;
+//! * `patterns.jsonl` has one line per increment, the last with one segment per cut element,
+//!   and the three crack-pattern plots exist;
 //! * a missing or short history gives an error naming the file, never a panic.
 
 use std::path::Path;
@@ -29,7 +31,7 @@ fn report_of_a_stopped_run() {
     let _ = std::fs::remove_dir_all(&dir);
     let mut opts = RunOptions::in_memory(1);
     opts.out_dir = Some(dir.clone());
-    let o = run_case(&case, &opts, |_| {}).unwrap();
+    let mut o = run_case(&case, &opts, |_| {}).unwrap();
     assert!(o.termination.is_success());
     let r = validate_dir(&dir, &default_targets()).unwrap();
     assert!(!r.ultimate_failure_reached, "U = 0.2 mm is far below failure");
@@ -57,6 +59,18 @@ fn report_of_a_stopped_run() {
         let svg = std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{name}");
         assert!(svg.contains("test: "), "{name} shows a test band");
+    }
+    // One damage-pattern line per converged increment; its segment count is the number of cut
+    // elements of the run (one cohesive segment each).
+    let patterns = std::fs::read_to_string(dir.join("patterns.jsonl")).unwrap();
+    assert_eq!(patterns.lines().count(), h.rows);
+    let last: serde_json::Value = serde_json::from_str(patterns.lines().last().unwrap()).unwrap();
+    let cut = o.world.query::<&afem::components::CutElement>().iter(&o.world).count();
+    assert!(cut > 0, "the split has started by U = 0.2 mm");
+    assert_eq!(last["segments"].as_array().unwrap().len(), cut);
+    for pct in [25, 65, 100] {
+        let svg = std::fs::read_to_string(dir.join(format!("crack_pattern_{pct}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{pct} %");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
