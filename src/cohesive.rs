@@ -359,6 +359,11 @@ pub struct CohesivePoint {
     pub max_separation: [f64; 3],
     /// Fully failed for good (only mode-I compressive contact remains).
     pub failed: bool,
+    /// Separations (δn, δs, δt) of this state (mm): the start of the next increment's viscous
+    /// rate (see [`crate::element::CohesiveMode::viscosity`]).
+    pub separation: [f64; 3],
+    /// Energy dissipated by the viscous regularisation so far (N/mm).
+    pub viscous_energy: f64,
 }
 
 /// Result of one evaluation of a cohesive law.
@@ -1222,6 +1227,7 @@ mod tests {
         let c = CohesivePoint {
             max_separation: [1e-3, 0.0, 0.0],
             failed: false,
+            ..Default::default()
         };
         let copy = c;
         let _ = l.evaluate(&c, [3e-3, 1e-3, 0.0]);

@@ -102,8 +102,10 @@ pub struct InitiationIndex(pub f64);
 pub struct EnergyState {
     /// Recoverable energy.
     pub stored: f64,
-    /// Dissipated energy so far.
+    /// Dissipated energy so far (viscous part included).
     pub dissipated: f64,
+    /// Of which by the viscous regularisation of cohesive laws.
+    pub viscous: f64,
 }
 
 /// An interface element between two consecutive plies over one in-plane quad.

@@ -440,8 +440,14 @@ pub struct SolverConfig {
     /// Line search on/off. Default true.
     #[serde(default = "default_true")]
     pub line_search: bool,
+    /// Viscous regularisation η of the cohesive laws (interfaces and intra-ply cracks) (N/mm³,
+    /// default 0 = off): a point that has not failed carries the extra traction
+    /// (η/Δt)(δ − δ_committed), Δt = ΔU/U_max, so a cut-back step is more damped; the energy it
+    /// dissipates is booked (`viscous_energy_mj`) and is part of the energy balance.
+    #[serde(default)]
+    pub viscosity: f64,
     /// Stall acceptance (-): when every Newton phase (consistent, secant, consistent, secant)
-    /// fails but the last iterate's relative residual is at most this, the attempt is accepted
+    /// fails but the best iterate's relative residual is at most this, the attempt is accepted
     /// and counted in `summary.json` (`stalled_attempts`) and the history's `relative_residual`.
     /// Default: equal to `residual_tolerance` (disabled).
     #[serde(default)]
@@ -476,6 +482,7 @@ impl Default for SolverConfig {
             easy_iterations: default_easy(),
             line_search: true,
             stall_tolerance: None,
+            viscosity: 0.0,
             max_damage_rounds: default_rounds(),
         }
     }
@@ -849,6 +856,7 @@ impl CaseConfig {
             false,
             false,
         )?;
+        c.range("solver.viscosity", self.solver.viscosity, 0.0, 1e9, false, false)?;
         c.range(
             "output.deformation_scale",
             self.output.deformation_scale,

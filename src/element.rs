@@ -78,8 +78,10 @@ pub fn physical_derivatives(xy: &[[f64; 2]; 4], xi: f64, eta: f64) -> ([[f64; 4]
 pub struct ElementEnergy {
     /// Recoverable (elastic) energy.
     pub stored: f64,
-    /// Energy dissipated so far.
+    /// Energy dissipated so far (viscous part included).
     pub dissipated: f64,
+    /// Of which by the viscous regularisation.
+    pub viscous: f64,
 }
 
 /// Ply quadrilateral at parent points `points` (weights include any sub-domain Jacobian factor:
@@ -214,6 +216,38 @@ pub struct CohesiveMode {
     /// iterate to the next stalls Newton. The trial states are reset to the committed ones at the
     /// start of every attempt, so a rejected attempt still leaves no trace.
     pub sticky_failure: bool,
+    /// Viscous regularisation ζ (N/mm³, 0 = off): a point that has not failed carries the extra
+    /// traction ζ (δ − δ_committed) in each mode, tangent +ζ, and dissipates ½ ζ |δ − δ_committed|²
+    /// per unit area in the increment. The solver sets ζ = η / Δt with η = `solver.viscosity` and
+    /// Δt = ΔU / U_max the increment's share of the loading (pseudo-time).
+    pub viscosity: f64,
+}
+
+/// Adds the viscous regularisation of [`CohesiveMode::viscosity`] to the tractions of a law
+/// response evaluated from `base` at `sep`, and records `sep` and the viscous energy in the new
+/// state. Returns the ζ applied (0 when off or failed), which the caller adds to each mode's
+/// tangent.
+pub fn add_viscous(
+    mode: CohesiveMode,
+    base: &crate::cohesive::CohesivePoint,
+    sep: [f64; 3],
+    r: &mut crate::cohesive::CohesiveResponse,
+) -> f64 {
+    r.state.separation = sep;
+    r.state.viscous_energy = base.viscous_energy;
+    if mode.viscosity > 0.0 && !r.state.failed {
+        let z = mode.viscosity;
+        let mut e = 0.0;
+        for i in 0..3 {
+            let d = sep[i] - base.separation[i];
+            r.traction[i] += z * d;
+            e += d * d;
+        }
+        r.state.viscous_energy += 0.5 * z * e;
+        z
+    } else {
+        0.0
+    }
 }
 
 /// Secant replacement of a softening tangent: where the consistent tangent of a mode is negative
@@ -280,18 +314,21 @@ pub fn interface_kernel(
                 let sep = [0.0, s[0], s[1]];
                 let mut base = committed[p];
                 base.failed |= mode.sticky_failure && trial[p].failed;
-                let r = l.evaluate(&base, sep);
-                trial[p] = r.state;
+                let mut r = l.evaluate(&base, sep);
                 let kt = if mode.secant {
                     secant_tangent(&r, sep)
                 } else {
                     r.tangent
                 };
+                let z = add_viscous(mode, &base, sep, &mut r);
+                let kt = kt.map(|k| k + z);
+                trial[p] = r.state;
+                energy.viscous += r.state.viscous_energy * da;
                 (
                     [r.traction[1], r.traction[2]],
                     [kt[1], kt[2]],
                     l.stored_energy(&r.state, sep),
-                    l.dissipated_energy(&r.state),
+                    l.dissipated_energy(&r.state) + r.state.viscous_energy,
                     r.damage_index,
                 )
             }
@@ -405,20 +442,23 @@ pub fn crack_segment(
         ];
         let mut base = committed[p];
         base.failed |= mode.sticky_failure && trial[p].failed;
-        let r = law.evaluate(&base, sep);
+        let mut r = law.evaluate(&base, sep);
         let kt = if mode.secant {
             secant_tangent(&r, sep)
         } else {
             r.tangent
         };
+        let z = add_viscous(mode, &base, sep, &mut r);
+        let kt = kt.map(|k| k + z);
         trial[p] = r.state;
+        energy.viscous += r.state.viscous_energy * dl;
         out[p] = SegmentPointOut {
             separation: [sep[0], sep[1]],
             traction: [r.traction[0], r.traction[1]],
             damage: r.damage_index,
         };
         energy.stored += law.stored_energy(&r.state, sep) * dl;
-        energy.dissipated += law.dissipated_energy(&r.state) * dl;
+        energy.dissipated += (law.dissipated_energy(&r.state) + r.state.viscous_energy) * dl;
         let t = [
             r.traction[0] * normal[0] + r.traction[1] * tangent[0],
             r.traction[0] * normal[1] + r.traction[1] * tangent[1],

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::resources::Measures;
 
 /// The columns of `history.csv`, in order.
-pub const HISTORY_COLUMNS: [&str; 26] = [
+pub const HISTORY_COLUMNS: [&str; 27] = [
     "increment",
     "applied_displacement_mm",
     "gauge_displacement_mm",
@@ -35,11 +35,12 @@ pub const HISTORY_COLUMNS: [&str; 26] = [
     "damage_rounds",
     "rupture_energy_mj",
     "relative_residual",
+    "viscous_energy_mj",
 ];
 
 /// Formats one history row (floats in shortest round-trip form, so rows are bit-exact).
 pub fn history_row(m: &Measures, rounds: usize) -> String {
-    let v: [String; 26] = [
+    let v: [String; 27] = [
         m.increment.to_string(),
         format!("{:e}", m.applied_displacement_mm),
         format!("{:e}", m.gauge_displacement_mm),
@@ -66,6 +67,7 @@ pub fn history_row(m: &Measures, rounds: usize) -> String {
         rounds.to_string(),
         format!("{:e}", m.rupture_energy_mj),
         format!("{:e}", m.relative_residual),
+        format!("{:e}", m.viscous_energy_mj),
     ];
     v.join(",")
 }

@@ -213,6 +213,9 @@ pub struct Measures {
     pub plastic_energy_mj: f64,
     /// Energy dissipated by intra-ply cracks (mJ).
     pub crack_energy_mj: f64,
+    /// Of the delamination and crack energies, the part dissipated by the viscous
+    /// regularisation (`solver.viscosity`) (mJ).
+    pub viscous_energy_mj: f64,
     /// Energy released by fibre rupture (mJ).
     pub rupture_energy_mj: f64,
     /// Relative residual of the accepted equilibrium (-).
@@ -264,6 +267,9 @@ pub struct RunInfo {
 pub struct TangentMode {
     /// Use secant stiffness on softening branches.
     pub secant: bool,
+    /// Viscous regularisation ζ of the current increment (N/mm³; see
+    /// [`crate::element::CohesiveMode::viscosity`]).
+    pub viscosity: f64,
     /// Keep points failed in an earlier iterate of the attempt failed (see
     /// [`crate::element::CohesiveMode::sticky_failure`]). Off by default: on the DNT it let the
     /// overshoot of early iterates fail interface points for good (spurious delamination).
@@ -275,6 +281,7 @@ impl Default for TangentMode {
         Self {
             secant: false,
             sticky_failure: false,
+            viscosity: 0.0,
         }
     }
 }
@@ -285,6 +292,7 @@ impl TangentMode {
         crate::element::CohesiveMode {
             secant: self.secant,
             sticky_failure: self.sticky_failure,
+            viscosity: self.viscosity,
         }
     }
 }

@@ -86,6 +86,11 @@ pub struct Summary {
     pub threads: usize,
     /// Largest |W − U − D| / W over the run.
     pub max_energy_balance_error: f64,
+    /// Energy dissipated by the viscous regularisation over the run (mJ; 0 when off), and its
+    /// share of all dissipated energy (-).
+    pub viscous_energy_mj: f64,
+    /// See `viscous_energy_mj`.
+    pub viscous_share_of_dissipation: f64,
     /// Total Newton iterations.
     pub newton_iterations: usize,
     /// Symbolic analyses performed.
@@ -170,6 +175,14 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         wall_time_s: info.start.elapsed().as_secs_f64(),
         threads: info.threads,
         max_energy_balance_error: h.rows.iter().map(|r| r.energy_balance_error).fold(0.0, f64::max),
+        viscous_energy_mj: h.rows.last().map_or(0.0, |r| r.viscous_energy_mj),
+        viscous_share_of_dissipation: h.rows.last().map_or(0.0, |r| {
+            if r.dissipated_energy_mj > 0.0 {
+                r.viscous_energy_mj / r.dissipated_energy_mj
+            } else {
+                0.0
+            }
+        }),
         newton_iterations: h.rows.iter().map(|r| r.newton_iterations).sum(),
         symbolic_analyses: sys.counters.symbolic_analyses,
         numeric_factorizations: sys.counters.numeric_factorizations,

@@ -154,6 +154,7 @@ pub fn assemble_segments(
         );
         en.stored = e.stored;
         en.dissipated = e.dissipated;
+        en.viscous = e.viscous;
     });
     timers.elements += t0.elapsed().as_secs_f64();
 }
@@ -203,6 +204,7 @@ pub fn assemble_interfaces(
         );
         en.stored = e.stored;
         en.dissipated = e.dissipated;
+        en.viscous = e.viscous;
     });
     timers.elements += t0.elapsed().as_secs_f64();
 }

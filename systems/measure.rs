@@ -279,10 +279,16 @@ pub fn crack_measures(world: &mut World) -> CrackMeasures {
 pub fn measure_cracks(world: &mut World) {
     let cm = crack_measures(world);
     let (mut crack_energy, mut crack_stored) = (0.0, 0.0);
+    let mut viscous = 0.0;
     let mut q = world.query::<(&CohesiveSegment, &EnergyState)>();
     for (_, e) in q.iter(world) {
         crack_energy += e.dissipated;
         crack_stored += e.stored;
+        viscous += e.viscous;
+    }
+    let mut qi = world.query::<(&InterfaceElement, &EnergyState)>();
+    for (_, e) in qi.iter(world) {
+        viscous += e.viscous;
     }
     let mut m = world.resource_mut::<Measures>();
     m.split_length_mm = cm.split_length;
@@ -293,6 +299,7 @@ pub fn measure_cracks(world: &mut World) {
     m.cracks = cm.cracks;
     m.cut_elements = cm.cut_elements;
     m.crack_energy_mj = crack_energy;
+    m.viscous_energy_mj = viscous;
     m.stored_energy_mj += crack_stored;
     m.dissipated_energy_mj += crack_energy;
     let w = m.external_work_mj;

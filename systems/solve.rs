@@ -35,6 +35,14 @@ pub struct DamageChanged(pub bool);
 /// round changed anything (bounded by `solver.max_damage_rounds`).
 pub fn solve_equilibrium(world: &mut World) {
     let settings = world.resource::<Case>().0.solver.clone();
+    {
+        // Pseudo-time of the increment for the viscous regularisation: ΔU / U_max.
+        let umax = world.resource::<Case>().0.load.max_displacement;
+        let l = world.resource::<crate::resources::LoadState>();
+        let dt = ((l.applied - l.committed) / umax).abs();
+        world.resource_mut::<crate::resources::TangentMode>().viscosity =
+            if settings.viscosity > 0.0 && dt > 0.0 { settings.viscosity / dt } else { 0.0 };
+    }
     let mut eq = Equilibrium::default();
     // (mechanical energy U + D at the last equilibrium, ruptures pending before its damage round)
     let mut before: Option<(f64, usize)> = None;

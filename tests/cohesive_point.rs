@@ -208,8 +208,13 @@ fn check_scenario(name: &str, branches: [(Branch, Branch); 4], expect_negative: 
                 s[p]
             );
         }
-        let r = l.evaluate(&c[p], [0.0, e.out[p].sliding[0], e.out[p].sliding[1]]);
-        assert_eq!(e.trial[p], r.state, "{name}: point {p} trial state");
+        let sep = [0.0, e.out[p].sliding[0], e.out[p].sliding[1]];
+        let r = l.evaluate(&c[p], sep);
+        // The kernel also records the separation (the start of the next viscous rate; no
+        // viscosity here).
+        let mut expect = r.state;
+        expect.separation = sep;
+        assert_eq!(e.trial[p], expect, "{name}: point {p} trial state");
         assert!(!r.state.failed, "{name}: point {p} must not fail");
         assert_eq!(e.out[p].traction, [r.traction[1], r.traction[2]]);
         assert_eq!(e.out[p].damage, r.damage_index);
@@ -409,10 +414,12 @@ fn uniform_sliding_integrates_to_point_traction_times_area() {
     let soft = CohesivePoint {
         max_separation: [0.0, m2.delta1() + 0.05 * (m2.delta3() - m2.delta1()), m3.delta2()],
         failed: false,
+        ..Default::default()
     };
     let failed = CohesivePoint {
         max_separation: [0.0, m2.delta3(), 0.0],
         failed: true,
+        ..Default::default()
     };
     let cases: [(&str, CohesivePoint, [f64; 2]); 5] = [
         ("rising", virgin, [0.6 * m2.delta1(), -0.3 * m3.delta1()]),
