@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::resources::Measures;
 
 /// The columns of `history.csv`, in order.
-pub const HISTORY_COLUMNS: [&str; 27] = [
+pub const HISTORY_COLUMNS: [&str; 29] = [
     "increment",
     "applied_displacement_mm",
     "gauge_displacement_mm",
@@ -36,11 +36,13 @@ pub const HISTORY_COLUMNS: [&str; 27] = [
     "rupture_energy_mj",
     "relative_residual",
     "viscous_energy_mj",
+    "open_transverse_cracks",
+    "open_transverse_crack_density_per_mm",
 ];
 
 /// Formats one history row (floats in shortest round-trip form, so rows are bit-exact).
 pub fn history_row(m: &Measures, rounds: usize) -> String {
-    let v: [String; 27] = [
+    let v: [String; 29] = [
         m.increment.to_string(),
         format!("{:e}", m.applied_displacement_mm),
         format!("{:e}", m.gauge_displacement_mm),
@@ -68,6 +70,8 @@ pub fn history_row(m: &Measures, rounds: usize) -> String {
         format!("{:e}", m.rupture_energy_mj),
         format!("{:e}", m.relative_residual),
         format!("{:e}", m.viscous_energy_mj),
+        m.open_transverse_cracks.to_string(),
+        format!("{:e}", m.open_transverse_crack_density_per_mm),
     ];
     v.join(",")
 }

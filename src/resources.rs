@@ -191,6 +191,10 @@ pub struct Measures {
     pub transverse_cracks: usize,
     /// Transverse cracks per mm of split length.
     pub transverse_crack_density_per_mm: f64,
+    /// Open transverse cracks (a failed cohesive point somewhere).
+    pub open_transverse_cracks: usize,
+    /// Open transverse cracks per mm of split length (same band as the density).
+    pub open_transverse_crack_density_per_mm: f64,
     /// Fully failed interface area, D ≥ 1 (mm²).
     pub delaminated_area_mm2: f64,
     /// Delamination wedge angle (degrees).

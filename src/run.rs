@@ -120,6 +120,8 @@ pub struct Summary {
     pub split_length_at_peak_mm: f64,
     /// Transverse crack density along the split at the peak (per mm).
     pub transverse_crack_density_per_mm: f64,
+    /// The same for open transverse cracks only (a failed cohesive point) (per mm).
+    pub open_transverse_crack_density_per_mm: f64,
     /// Delamination wedge angle at the peak (degrees).
     pub delamination_wedge_angle_deg: f64,
     /// Largest fibre strain ε11 of a ply element over delaminated interface, on the increments up
@@ -204,6 +206,9 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
             .unwrap_or(0.0),
         split_length_at_peak_mm: peak_row.map(|r| r.split_length_mm).unwrap_or(0.0),
         transverse_crack_density_per_mm: peak_row.map(|r| r.transverse_crack_density_per_mm).unwrap_or(0.0),
+        open_transverse_crack_density_per_mm: peak_row
+            .map(|r| r.open_transverse_crack_density_per_mm)
+            .unwrap_or(0.0),
         delamination_wedge_angle_deg: peak_row.map(|r| r.delamination_angle_deg).unwrap_or(0.0),
         max_fibre_strain_in_delaminated_zone: {
             let upto = h

@@ -48,8 +48,10 @@ pub struct Check {
     pub target: String,
     /// Result, as text.
     pub result: String,
-    /// Passed (None: not reached by the run).
+    /// Passed (None: not reached by the run, or a reported-only row).
     pub pass: Option<bool>,
+    /// Reported for information, no target.
+    pub reported_only: bool,
 }
 
 /// The report.
@@ -213,6 +215,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
             format!("not reached (peak so far {peak:.1} MPa)")
         },
         pass: failed.then(|| within(peak, r)),
+        reported_only: false,
     });
 
     let r = range(&t, "split_initiation_fraction", &tpath)?;
@@ -232,6 +235,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
         } else {
             Some(false)
         },
+        reported_only: false,
     });
 
     let decreases = split.windows(2).filter(|w| w[1] < w[0] - 1e-9).count();
@@ -245,6 +249,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
             split.last().copied().unwrap_or(0.0)
         ),
         pass: Some(decreases == 0),
+        reported_only: false,
     });
 
     let r = range(&t, "delamination_wedge_angle_deg", &tpath)?;
@@ -254,6 +259,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
         target: fmt_r(r, "°"),
         result: format!("{wedge:.2}°{}", if failed { "" } else { " (peak so far)" }),
         pass: failed.then(|| within(wedge, r)),
+        reported_only: false,
     });
 
     let r = range(&t, "transverse_crack_density_per_mm", &tpath)?;
@@ -263,7 +269,18 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
         target: fmt_r(r, " /mm"),
         result: format!("{dens:.2} /mm{}", if failed { "" } else { " (peak so far)" }),
         pass: failed.then(|| within(dens, r)),
+        reported_only: false,
     });
+
+    if let Some(od) = s.get("open_transverse_crack_density_per_mm").and_then(|v| v.as_f64()) {
+        checks.push(Check {
+            quantity: "open transverse cracks (a failed point) along the split at the peak (reported)".into(),
+            target: "– (what an X-ray shows; not a target of DESIGN 5.1)".into(),
+            result: format!("{od:.2} /mm"),
+            pass: None,
+            reported_only: true,
+        });
+    }
 
     let r = range(&t, "secant_to_initial_modulus_at_peak", &tpath)?;
     let ipk = (0..stress.len()).fold(0, |b, i| if stress[i] > stress[b] { i } else { b });
@@ -281,6 +298,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
             if failed { "" } else { ", peak so far" }
         ),
         pass: Some(within(ratio, r)),
+        reported_only: false,
     });
 
     let r = range(&t, "max_energy_balance_error", &tpath)?;
@@ -290,6 +308,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
         target: format!("≤ {:.1} %", 100.0 * r[1]),
         result: format!("{:.3} %", 100.0 * worst),
         pass: Some(within(worst, r)),
+        reported_only: false,
     });
 
     if let Some(eps) = t.get("targets").and_then(|x| x.get("fibre_rupture_strain")).and_then(|x| x.as_float()) {
@@ -299,6 +318,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
             target: format!("< {eps} until final failure"),
             result: m.map_or("not measured".into(), |m| format!("{m:.4}")),
             pass: m.map(|m| m < eps),
+            reported_only: false,
         });
     }
 
@@ -329,6 +349,7 @@ pub fn markdown(r: &ValidationReport) -> String {
     let _ = writeln!(s, "| quantity | target | result | pass |\n| --- | --- | --- | --- |");
     for c in &r.checks {
         let p = match c.pass {
+            _ if c.reported_only => "reported",
             Some(true) => "pass",
             Some(false) => "FAIL",
             None => "not reached",

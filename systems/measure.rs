@@ -175,6 +175,12 @@ pub struct CrackMeasures {
     pub density: f64,
     /// Delamination wedge angle (degrees).
     pub wedge_angle: f64,
+    /// Open transverse cracks: transverse instances with at least one failed cohesive point
+    /// (traction-free somewhere, what an X-ray would show).
+    pub open_transverse: usize,
+    /// Open transverse cracks crossing the band along the split per mm of split (DNT), or per mm
+    /// of length (strips).
+    pub open_density: f64,
     /// Crack instances.
     pub cracks: usize,
     /// Cut elements.
@@ -219,24 +225,30 @@ pub fn crack_measures(world: &mut World) -> CrackMeasures {
     let transverse: Vec<&(Entity, CrackInstance)> =
         cracks.iter().filter(|(_, c)| c.kind == CrackKind::Transverse).collect();
     m.transverse = transverse.len();
+    let is_open = |e: &Entity| segs.iter().any(|(s, sp)| s.crack == *e && sp.trial.iter().any(|p| p.failed));
+    let open: Vec<&(Entity, CrackInstance)> = transverse.iter().copied().filter(|(e, _)| is_open(e)).collect();
+    m.open_transverse = open.len();
     match (y_tip, &case.geometry) {
         (Some(yt), _) if m.split_length > 0.0 => {
             let band = 2.0 * case.mesh.element_size;
-            let crossing = transverse
-                .iter()
-                .filter(|(e, _)| {
-                    segs.iter().any(|(s, _)| {
-                        s.crack == *e
-                            && s.a[0].min(s.b[0]) <= m.split_length
-                            && (s.a[1].min(s.b[1]) - yt) <= band
-                            && (yt - s.a[1].max(s.b[1])) <= band
+            let crossing = |set: &[&(Entity, CrackInstance)]| {
+                set.iter()
+                    .filter(|(e, _)| {
+                        segs.iter().any(|(s, _)| {
+                            s.crack == *e
+                                && s.a[0].min(s.b[0]) <= m.split_length
+                                && (s.a[1].min(s.b[1]) - yt) <= band
+                                && (yt - s.a[1].max(s.b[1])) <= band
+                        })
                     })
-                })
-                .count();
-            m.density = crossing as f64 / m.split_length;
+                    .count()
+            };
+            m.density = crossing(&transverse) as f64 / m.split_length;
+            m.open_density = crossing(&open) as f64 / m.split_length;
         }
         (None, crate::config::GeometryConfig::Strip { length, .. }) => {
             m.density = m.transverse as f64 / length;
+            m.open_density = m.open_transverse as f64 / length;
         }
         _ => {}
     }
@@ -295,6 +307,8 @@ pub fn measure_cracks(world: &mut World) {
     m.split_open_length_mm = cm.split_open_length;
     m.transverse_cracks = cm.transverse;
     m.transverse_crack_density_per_mm = cm.density;
+    m.open_transverse_cracks = cm.open_transverse;
+    m.open_transverse_crack_density_per_mm = cm.open_density;
     m.delamination_angle_deg = cm.wedge_angle;
     m.cracks = cm.cracks;
     m.cut_elements = cm.cut_elements;

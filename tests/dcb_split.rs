@@ -22,8 +22,8 @@
 //!   and within 5 %; the Richardson extrapolation of the branch mean (second order, measured
 //!   below) is within 2 % of beam theory; the work not accounted for on each increment shrinks
 //!   with le (mean at 0.05 below 0.7 × the mean at 0.1).
-//! * `dcb_follows_beam_theory_le_0p025` (#[ignore]d for run time, 3.3 min): the issue's
-//!   criterion, every point within 5 % of beam theory, at le = 0.025 mm.
+//! * `dcb_within_5_percent_of_beam_theory_for_two_fine_meshes` (#[ignore]d for run time): the
+//!   issue's criterion, every point within 5 % of beam theory, at le = 0.035 and 0.025 mm.
 //! * `dcb_split_runs_along_the_mid_line`: every cut element on the mid-line, the split starts
 //!   at the notch root, and the crack energy lies between GIc·B·(fully open length) and
 //!   GIc·B·(cut length) (each point dissipates at most GIc per unit area, exactly GIc when failed).
@@ -134,11 +134,14 @@ fn dcb_converges_to_beam_theory() {
 }
 
 #[test]
-#[ignore = "run time (3.3 min): the issue's pointwise 5 % at le = 0.025 mm"]
-fn dcb_follows_beam_theory_le_0p025() {
-    let o = run_case(&case(0.025), &RunOptions::in_memory(1), |_| {}).unwrap();
-    for (d, ratio, _) in branch(&o) {
-        assert!((ratio - 1.0).abs() <= 0.05, "δ {d}: P/P_beam = {ratio}");
+#[ignore = "run time (≈ 6 min): the issue's pointwise 5 % for two element sizes, le = 0.035 and 0.025 mm"]
+fn dcb_within_5_percent_of_beam_theory_for_two_fine_meshes() {
+    for le in [0.035, 0.025] {
+        println!("le = {le} mm");
+        let o = run_case(&case(le), &RunOptions::in_memory(1), |_| {}).unwrap();
+        for (d, ratio, _) in branch(&o) {
+            assert!((ratio - 1.0).abs() <= 0.05, "le {le}, δ {d}: P/P_beam = {ratio}");
+        }
     }
 }
 

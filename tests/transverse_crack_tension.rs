@@ -83,6 +83,9 @@ struct Snap {
     open_max: f64,
     /// Largest |a.x − b.x| over the segments (straightness).
     skew: f64,
+    /// Fibre lines (x, mm) holding an open transverse crack: a failed cohesive point (traction
+    /// free), what a micrograph or X-ray shows. Sorted.
+    open_lines: Vec<f64>,
 }
 
 struct Study {
@@ -159,6 +162,9 @@ fn snapshot(w: &World, h: f64, ny: usize) -> Snap {
             }
             let xm = xs / mine.len().max(1) as f64;
             *lines.entry((xm / h).floor() as i64).or_default() += 1;
+            if mine.iter().any(|(_, sp)| sp.trial.iter().any(|p| p.failed)) && !s.open_lines.iter().any(|&x| (x - xm).abs() < 0.5 * h) {
+                s.open_lines.push(xm);
+            }
             if ci.quads.len() == ny && ci.tips.iter().all(|t| t.neighbour.is_none()) {
                 s.full_width += 1;
             }
@@ -168,6 +174,7 @@ fn snapshot(w: &World, h: f64, ny: usize) -> Snap {
     if tn == 0 {
         s.t_min = 0.0;
     }
+    s.open_lines.sort_by(|a, b| a.partial_cmp(b).unwrap());
     s.shared_lines = lines.values().filter(|&&n| n > 1).count();
     for xs in rows.values_mut() {
         xs.sort_by(|a, b| a.partial_cmp(b).unwrap());
@@ -236,14 +243,31 @@ fn coarse() -> &'static Study {
 
 fn full() -> &'static Study {
     static S: OnceLock<Study> = OnceLock::new();
-    // The unmodified case (ΔU = 0.002 mm to U_max = 0.12 mm), for the #[ignore]d studies.
-    S.get_or_init(|| run_study(0.1, 10.0, 0.12, 60))
+    // The unmodified case (ΔU = 0.002 mm to U_max = 0.16 mm), for the #[ignore]d studies.
+    S.get_or_init(|| run_study(0.1, 10.0, 0.16, 80))
 }
 
 fn fine() -> &'static Study {
     static S: OnceLock<Study> = OnceLock::new();
     // 2 mm strip, the same strain per step (ΔU = 0.0004 mm), to the same strain 0.8 %.
     S.get_or_init(|| run_study(0.05, 2.0, 0.016, 40))
+}
+
+fn open5(h: f64) -> &'static Study {
+    static C: OnceLock<Study> = OnceLock::new();
+    static F: OnceLock<Study> = OnceLock::new();
+    // 5 mm strip, the case's strain steps (ΔU = 0.001 mm) to its strain of 1.6 %.
+    let cell = if h > 0.075 { &C } else { &F };
+    cell.get_or_init(|| run_study(h, 5.0, 0.08, 80))
+}
+
+/// (number of open cracks, median spacing between consecutive open cracks) at the first increment
+/// at or above `sigma` (MPa).
+fn open_at(s: &Study, sigma: f64) -> (usize, f64) {
+    let p = s.snaps.iter().find(|p| p.sigma >= sigma).expect("the run reached the stress");
+    let mut sp: Vec<f64> = p.open_lines.windows(2).map(|w| w[1] - w[0]).collect();
+    sp.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    (p.open_lines.len(), if sp.is_empty() { 0.0 } else { sp[sp.len() / 2] })
 }
 
 fn report(s: &Study) {
@@ -389,6 +413,42 @@ fn spacing_follows_shear_lag_recovery() {
     assert!(mc >= 3.0 / c.lambda, "le = 0.1: {mc} mm");
     assert!(mf >= 3.0 / f.lambda, "le = 0.05: {mf} mm");
     assert!((mc / mf - 1.0).abs() <= 0.25, "mesh dependent: {mc} vs {mf}");
+}
+
+/// Open cracks (a traction-free point; what a micrograph counts) follow the shear-lag recovery
+/// and do not depend on the mesh, although the inserted (bridged) cracks sit at the mesh limit.
+/// 5 mm strip, le = 0.1 and 0.05 mm, to a strain of 1.6 % (run time ≈ 1 + 4 min).
+///
+/// Reference: DESIGN.md 7.8 and the model's shear lag: a new open crack needs the 90° stress to
+/// recover between its neighbours, σ∞(1 − e^(−λx)), so open cracks are at least a few 1/λ apart;
+/// an isolated traction-free crack at σ90 = σ̂n releases G(σ̂n) = 0.19 N/mm < GIc, so cracks
+/// open only above σ ≈ σ̂n √(GIc/G(σ̂n))/0.507 ≈ 268 MPa (bridged neighbours lower G further).
+/// Tolerances: median open spacing ≥ 2/λ (0.32 mm) at 330 MPa, for both meshes; open-crack
+/// counts of the two meshes within 25 % (±1 crack) at 330 and 355 MPa.
+///
+/// Measured (with `[solver] viscosity = 1`, `stall_tolerance = 1e-4` of the case): first open
+/// crack at 300.4 MPa (le 0.1) and 294.7 MPa (le 0.05); at 330 MPa 8–11 and 9–10 open cracks,
+/// median spacing 0.4–0.5 and 0.45–0.6 mm; at 355 MPa 14 and 12–14, 0.3 and 0.35–0.4 mm
+/// (3/λ = 0.48 mm). Inserted cracks: 40 and 57 fibre lines, every second column.
+#[test]
+#[ignore = "run time ≈ 5 min (two 5 mm strips to 1.6 % strain)"]
+fn open_crack_spacing_follows_shear_lag_and_not_the_mesh() {
+    let (c, f) = (open5(0.1), open5(0.05));
+    for s in [c, f] {
+        assert!(s.termination.is_success(), "le {}: {:?}", s.h, s.termination);
+        let first = s.snaps.iter().find(|p| !p.open_lines.is_empty()).map(|p| p.sigma);
+        eprintln!("le {}: first open crack at {first:?} MPa", s.h);
+    }
+    for sigma in [330.0, 355.0] {
+        let (nc, mc) = open_at(c, sigma);
+        let (nf, mf) = open_at(f, sigma);
+        eprintln!("σ {sigma}: open cracks {nc} / {nf}, median spacing {mc:.3} / {mf:.3} mm, 2/λ = {:.3}", 2.0 / c.lambda);
+        let (a, b) = (nc as f64, nf as f64);
+        assert!((a - b).abs() <= (0.25 * a.max(b)).max(1.0), "σ {sigma}: {nc} vs {nf} open cracks");
+        if sigma == 330.0 {
+            assert!(mc >= 2.0 / c.lambda && mf >= 2.0 / f.lambda, "median spacing {mc} / {mf}");
+        }
+    }
 }
 
 /// BUG (systems/crack.rs `augment_elements`, blocking rule ~line 150, and placement): a fibre
