@@ -30,10 +30,11 @@
 //!
 //! Measured (`cargo test --release --test dcb_split -- --include-ignored --nocapture`), P/P_beam
 //! on δ ∈ [0.2, 0.4] mm, 20 increments:
-//! le = 0.1: 1.113–1.164 (mean 1.144); le = 0.05: 1.030–1.053 (mean 1.043); le = 0.025:
-//! 1.007–1.015 (mean 1.010). Error ratio 0.30 then 0.23: second order. Work not accounted for
+//! le = 0.1: 1.113–1.164 (mean 1.144); le = 0.05: 1.030–1.053 (mean 1.043); le = 0.035:
+//! 1.013–1.025; le = 0.025: 1.007–1.015 (mean 1.010). Error ratio 0.30 then 0.23: second order. Work not accounted for
 //! per increment (released at insertions, at fixed δ, beyond what the cohesive law dissipates —
-//! the crack tip advances by whole elements): 13–21 % (le 0.1), 7–10 % (0.05), 4–8 % (0.025).
+//! the crack tip advances by whole elements): 13–21 % (le 0.1), 7–10 % (0.05), 5–9 % (0.035),
+//! 4–8 % (0.025).
 //! KNOWN MISS: DESIGN.md 5 asks for the energy balance within 1 %; these meshes do not reach it
 //! (it converges, more slowly than the load).
 //!

@@ -26,7 +26,7 @@
 //! Measured first-crack stress: 233.19 MPa for le = 0.1 (−1.40 % of 236.5; first crack in the
 //! edge row y < le), 232.75 MPa for le = 0.05 (−1.59 %); σ90/σ at the centre 0.5093. Run times
 //! in release ≈ 18 s (le = 0.1) and 19–33 s (le = 0.05) on a shared two-core machine; the
-//! #[ignore]d studies run the unmodified case (le = 0.1, 10 mm, to U_max = 0.12 mm: ≈ 60 s).
+//! #[ignore]d studies run the unmodified case (le = 0.1, 10 mm, to U_max = 0.16 mm: 3–5 min).
 //!
 //! Measured after the first crack (both meshes; numbers in the docs of the #[ignore]d tests):
 //! the spacing COLLAPSES TO THE MESH LIMIT 2·le within one increment (≈ 0.5 % of load) of the
@@ -35,8 +35,12 @@
 //! = 0.19 N/mm < GIc = 0.25 N/mm, so a crack inserted at σ̂n cannot open: it stays bridged with
 //! tractions close to σ̂n, the 90° stress next to it does not drop, and the next unblocked element
 //! two columns away qualifies at once. Open (traction-free) cracks, whose spacing the shear-lag
-//! recovery would set, need σ90 = σ̂n √(GIc/G(σ̂n)) ≈ 136 MPa, i.e. σ ≈ 268 MPa — and the run
-//! stops (NoConvergence) at ≈ 237 MPa, before that. Separately, a fibre line often holds two
+//! recovery would set, need σ90 = σ̂n √(GIc/G(σ̂n)) ≈ 136 MPa, i.e. σ ≈ 268 MPa. With the case's
+//! solver settings (best-iterate stall rule, viscosity = 1) the run now gets there: cracks open
+//! (a failed point) from ≈ 300 MPa (le 0.1) / 295 MPa (le 0.05), and the *open* cracks are spaced
+//! by the shear-lag recovery and independently of the mesh (median 0.5 / 0.6 mm at 330 MPa, 14
+//! and 14 open cracks on a 5 mm strip at 355 MPa; `open_crack_spacing_follows_shear_lag_and_not_the_mesh`).
+//! The inserted cracks stay at the blocking limit. Separately, a fibre line often holds two
 //! crack instances (one from each free edge) that the blocking rule keeps from joining.
 
 use std::collections::BTreeMap;
@@ -377,7 +381,10 @@ fn first_crack_stress_le_0p05() {
     check_first_crack(fine());
 }
 
-/// KNOWN MISS (physics/design, see the header). Expected by DESIGN.md 7.8 and the case file:
+/// KNOWN MISS for the *inserted* cracks (physics/design, see the header; the open cracks do
+/// follow the shear lag, see `open_crack_spacing_follows_shear_lag_and_not_the_mesh`; the
+/// numbers below were measured before the case got its viscosity and longer run).
+/// Expected by DESIGN.md 7.8 and the case file:
 /// spacing set by the shear-lag stress recovery — at the first-crack load (σ90 within a few % of
 /// σ̂n) a new crack needs σ∞(1 − e^(−λx)) ≥ σ̂n, i.e. x ≳ 3/λ = 0.48 mm, and the spacing
 /// should not depend on le. Measured (working tree after 7397f53, with augmentation rolled back
@@ -475,14 +482,16 @@ fn one_crack_per_fibre_line() {
     }
 }
 
-/// KNOWN MISS: the unmodified case (ΔU = 0.002 mm to U_max = 0.12 mm) should run to U_max (or a
-/// load drop). Measured: Termination::NoConvergence at U = 0.0802 mm, σ = 237.6 MPa (78
+/// The unmodified case (ΔU = 0.002 mm to U_max = 0.16 mm, stall rule and viscosity = 1 of the
+/// case) runs to U_max. Measured with them: U_max reached at 395.3 MPa, 132 increments, 74
+/// transverse cracks, 4.7 min on a shared machine. Before them (U_max = 0.12 mm, no viscosity,
+/// last-iterate stall rule): Termination::NoConvergence at U = 0.0802 mm, σ = 237.6 MPa (78
 /// transverse cracks), still on a rising load ("Newton did not converge in 25 iterations (relative
 /// residual 3.5e-3); secant fallback: … 1.4e-4"); at 05ae3ae the same at U = 0.0800 mm,
 /// σ = 236.4 MPa (57 cracks, ≈ 30 s), and le = 0.05 mm (10 mm strip) at U = 0.08003 mm,
 /// σ = 235.5 MPa after 230 s.
 #[test]
-#[ignore = "known miss: the case stops with NoConvergence at ≈ 237 MPa"]
+#[ignore = "run time ≈ 3–5 min (the full case to 1.6 % strain)"]
 fn runs_to_max_displacement() {
     let s = full();
     report(s);
