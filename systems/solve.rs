@@ -355,7 +355,27 @@ fn newton(
                 .map(|p| p.trial.iter().filter(|t| t.failed).count())
                 .sum();
             let ns: usize = qs.iter(world).count();
-            eprintln!("newton it {iters} rel {rel:.3e} fref {fref:.3e} failed interface pts {fi} segment pts {fs} of {ns} segs");
+            // Branch indicators: points loading past their committed δmax, failed crack points in
+            // contact (δn < 0).
+            let grows = |t: &crate::cohesive::CohesivePoint, c: &crate::cohesive::CohesivePoint| {
+                (0..3).any(|i| t.max_separation[i] > c.max_separation[i])
+            };
+            let li: usize = qi
+                .iter(world)
+                .map(|p| p.trial.iter().zip(&p.committed).filter(|(t, c)| grows(t, c)).count())
+                .sum();
+            let ls: usize = qs
+                .iter(world)
+                .map(|p| p.trial.iter().zip(&p.committed).filter(|(t, c)| grows(t, c)).count())
+                .sum();
+            let contact: usize = qs
+                .iter(world)
+                .map(|p| p.trial.iter().zip(&p.out).filter(|(t, o)| t.failed && o.separation[0] < 0.0).count())
+                .sum();
+            eprintln!(
+                "newton it {iters} rel {rel:.3e} fref {fref:.3e} failed interface pts {fi} segment pts {fs} of {ns} segs; \
+                 loading interface pts {li} segment pts {ls}; failed segment pts in contact {contact}"
+            );
         }
         let energy_ok = energy0 == 0.0 || last_energy <= s.energy_tolerance * energy0;
         if rel <= s.residual_tolerance && energy_ok {
