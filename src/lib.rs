@@ -24,6 +24,7 @@ pub mod output;
 pub mod pipeline;
 pub mod plasticity;
 pub mod plot;
+pub mod raster;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
 pub mod resources;

@@ -360,7 +360,7 @@ pub fn markdown(r: &ValidationReport) -> String {
         s,
         "\nPlots: stress_displacement.svg, split_length.svg, crack_density.svg, delaminated_area.svg; \
          crack patterns at 25, 65 and 100 % of the peak load: crack_pattern_25.svg, crack_pattern_65.svg, \
-         crack_pattern_100.svg (from patterns.jsonl)."
+         crack_pattern_100.svg, also as PNG (from patterns.jsonl)."
     );
     s
 }
@@ -495,13 +495,92 @@ fn write_patterns(out: &Path, t: &toml::Table, peak: f64) -> Result<(), Validate
     for pct in [25usize, 65, 100] {
         let target = peak * pct as f64 / 100.0;
         let pick = (0..=ipk).rev().find(|&i| lines[i].stress <= target * (1.0 + 1e-12)).unwrap_or(0);
-        let svg = pattern_svg(&lines[pick], pct, w / 2.0, a, ang);
-        write(out.join(format!("crack_pattern_{pct}.svg")), &svg)?;
+        let scene = pattern_scene(&lines[pick], pct, w / 2.0, a, ang);
+        write(out.join(format!("crack_pattern_{pct}.svg")), &scene.to_svg())?;
+        let png = out.join(format!("crack_pattern_{pct}.png"));
+        scene.to_canvas().save_png(&png).map_err(|source| ValidateError::Io { path: png, source })?;
     }
     Ok(())
 }
 
-fn pattern_svg(p: &PatternLine, pct: usize, half_w: f64, a: f64, angle_deg: f64) -> String {
+/// A drawing in pixel coordinates (y down), rendered both as SVG (with its text) and as PNG
+/// (shapes only).
+struct Scene {
+    width: f64,
+    height: f64,
+    /// Filled polygons, outlines (stroked polygons), line segments (a, b, width, paint), texts.
+    fills: Vec<(Vec<[f64; 2]>, Paint)>,
+    outlines: Vec<Vec<[f64; 2]>>,
+    lines: Vec<([f64; 2], [f64; 2], f64, Paint)>,
+    texts: Vec<([f64; 2], f64, String)>,
+}
+
+use crate::raster::{Canvas, Paint};
+
+fn hex(p: Paint) -> String {
+    format!("#{:02x}{:02x}{:02x}", p.rgb[0], p.rgb[1], p.rgb[2])
+}
+
+impl Scene {
+    fn to_svg(&self) -> String {
+        let pts = |v: &[[f64; 2]]| v.iter().map(|q| format!("{:.1},{:.1}", q[0], q[1])).collect::<Vec<_>>().join(" ");
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{:.0}" height="{:.0}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#,
+            self.width, self.height
+        );
+        for (poly, p) in &self.fills {
+            let _ = writeln!(s, r#"<polygon points="{}" fill="{}" fill-opacity="{:.2}"/>"#, pts(poly), hex(*p), p.alpha);
+        }
+        for poly in &self.outlines {
+            let _ = writeln!(s, r#"<polygon points="{}" fill="none" stroke="black"/>"#, pts(poly));
+        }
+        for (a, b, w, p) in &self.lines {
+            let _ = writeln!(
+                s,
+                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{}" stroke-opacity="{:.2}" stroke-width="{w}"/>"#,
+                a[0],
+                a[1],
+                b[0],
+                b[1],
+                hex(*p),
+                p.alpha
+            );
+        }
+        for (at, size, text) in &self.texts {
+            let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}" font-size="{size}">{}</text>"#, at[0], at[1], esc_xml(text));
+        }
+        s.push_str("</svg>\n");
+        s
+    }
+
+    fn to_canvas(&self) -> Canvas {
+        let mut c = Canvas::new(self.width.ceil() as usize, self.height.ceil() as usize);
+        for (poly, p) in &self.fills {
+            c.fill_convex(poly, *p);
+        }
+        let black = Paint { rgb: [0, 0, 0], alpha: 1.0 };
+        for poly in &self.outlines {
+            for i in 0..poly.len() {
+                c.line(poly[i], poly[(i + 1) % poly.len()], 1.0, black);
+            }
+        }
+        for (a, b, w, p) in &self.lines {
+            c.line(*a, *b, *w, *p);
+        }
+        c
+    }
+}
+
+fn esc_xml(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// The crack pattern of one increment: two panels (ply 0 and ply 1) of the notch region; segments
+/// coloured by kind (transverse blue, splitting red, off-axis green), faded while their damage is
+/// below 1; interfaces under both panels (delaminated dark grey, process zone light grey).
+fn pattern_scene(p: &PatternLine, pct: usize, half_w: f64, a: f64, angle_deg: f64) -> Scene {
     // Window: x from 0 to past the farthest damage (at least 10 mm), y over the half width.
     let mut xmax: f64 = 10.0;
     for s in &p.segments {
@@ -514,85 +593,58 @@ fn pattern_svg(p: &PatternLine, pct: usize, half_w: f64, a: f64, angle_deg: f64)
     let scale = 420.0 / xmax.max(half_w);
     let (pw, ph) = (xmax * scale, half_w * scale);
     let (m, gap, top) = (30.0, 40.0, 50.0);
-    let width = 2.0 * pw + gap + 2.0 * m;
-    let height = ph + top + 50.0;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="{:.0}" y="20" text-anchor="middle" font-size="14">Damage at {pct} % of the peak load: increment {}, {:.1} MPa</text>"#,
-        width / 2.0,
-        p.increment,
-        p.stress
-    );
+    let mut scene = Scene {
+        width: 2.0 * pw + gap + 2.0 * m,
+        height: ph + top + 50.0,
+        fills: Vec::new(),
+        outlines: Vec::new(),
+        lines: Vec::new(),
+        texts: Vec::new(),
+    };
+    scene.texts.push((
+        [m, 20.0],
+        14.0,
+        format!("Damage at {pct} % of the peak load: increment {}, {:.1} MPa", p.increment, p.stress),
+    ));
     let tip_y = half_w - a;
     let flank_x = a * (0.5 * angle_deg).to_radians().tan();
-    for (panel, name) in [(0usize, "ply 0"), (1, "ply 1")] {
+    for panel in 0..2usize {
         let ox = m + panel as f64 * (pw + gap);
-        let px = |x: f64| ox + x * scale;
-        let py = |y: f64| top + ph - y * scale;
-        let _ = writeln!(
-            s,
-            r#"<text x="{:.1}" y="{:.1}">{name}</text>"#,
-            ox,
-            top - 8.0
-        );
+        let px = |x: f64, y: f64| [ox + x * scale, top + ph - y * scale];
+        scene.texts.push(([ox, top - 8.0], 12.0, format!("ply {panel}")));
         for q in &p.interfaces {
-            let fill = if q[8] >= 2.0 { "#555555" } else { "#cccccc" };
-            let _ = writeln!(
-                s,
-                r#"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="{fill}"/>"#,
-                px(q[0]),
-                py(q[1]),
-                px(q[2]),
-                py(q[3]),
-                px(q[4]),
-                py(q[5]),
-                px(q[6]),
-                py(q[7])
-            );
+            let grey = if q[8] >= 2.0 { 85 } else { 204 };
+            let poly = (0..4).map(|k| px(q[2 * k], q[2 * k + 1])).collect();
+            scene.fills.push((poly, Paint { rgb: [grey; 3], alpha: 1.0 }));
         }
         // Outline with the notch: (0,0) → (xmax,0) → (xmax,W/2) → (flank_x,W/2) → tip → (0,0).
-        let _ = writeln!(
-            s,
-            r#"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="none" stroke="black"/>"#,
-            px(0.0),
-            py(0.0),
-            px(xmax),
-            py(0.0),
-            px(xmax),
-            py(half_w),
-            px(flank_x),
-            py(half_w),
-            px(0.0),
-            py(tip_y)
-        );
+        scene.outlines.push(vec![
+            px(0.0, 0.0),
+            px(xmax, 0.0),
+            px(xmax, half_w),
+            px(flank_x, half_w),
+            px(0.0, tip_y),
+        ]);
         for seg in p.segments.iter().filter(|g| g[0] as usize == panel) {
-            let colour = match seg[1] as u8 {
-                0 => "#1f5fbf",
-                1 => "#d62728",
-                _ => "#2ca02c",
+            let rgb = match seg[1] as u8 {
+                0 => [0x1f, 0x5f, 0xbf],
+                1 => [0xd6, 0x27, 0x28],
+                _ => [0x2c, 0xa0, 0x2c],
             };
-            let opacity = 0.35 + 0.65 * seg[6].clamp(0.0, 1.0);
-            let _ = writeln!(
-                s,
-                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{colour}" stroke-opacity="{opacity:.2}" stroke-width="2"/>"#,
-                px(seg[2]),
-                py(seg[3]),
-                px(seg[4]),
-                py(seg[5])
-            );
+            let alpha = 0.35 + 0.65 * seg[6].clamp(0.0, 1.0);
+            scene.lines.push((px(seg[2], seg[3]), px(seg[4], seg[5]), 2.0, Paint { rgb, alpha }));
         }
     }
-    let _ = writeln!(
-        s,
-        r#"<text x="{m}" y="{:.0}">x along the load from the notch plane, 0–{xmax:.1} mm; y 0–{half_w} mm (symmetry planes at left and bottom).</text><text x="{m}" y="{:.0}">Cracks: blue transverse, red splitting, green off-axis (faded while D is below 1). Interface: dark grey delaminated, light grey process zone.</text>"#,
-        height - 26.0,
-        height - 10.0
-    );
-    s.push_str("</svg>\n");
-    s
+    let h = scene.height;
+    scene.texts.push((
+        [m, h - 26.0],
+        12.0,
+        format!("x along the load from the notch plane, 0–{xmax:.1} mm; y 0–{half_w} mm (symmetry planes at left and bottom)."),
+    ));
+    scene.texts.push((
+        [m, h - 10.0],
+        12.0,
+        "Cracks: blue transverse, red splitting, green off-axis (faded while D is below 1). Interface: dark grey delaminated, light grey process zone.".into(),
+    ));
+    scene
 }

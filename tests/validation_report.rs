@@ -71,6 +71,8 @@ fn report_of_a_stopped_run() {
     for pct in [25, 65, 100] {
         let svg = std::fs::read_to_string(dir.join(format!("crack_pattern_{pct}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{pct} %");
+        let png = std::fs::read(dir.join(format!("crack_pattern_{pct}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{pct} %: a PNG file");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
