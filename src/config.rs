@@ -446,6 +446,13 @@ pub struct SolverConfig {
     /// dissipates is booked (`viscous_energy_mj`) and is part of the energy balance.
     #[serde(default)]
     pub viscosity: f64,
+    /// Relaxation at the smallest step (-, default 0 = off; needs `viscosity` > 0): when an
+    /// attempt fails at the smallest step, hold U and take pseudo-time steps of ΔU_min/U_max, at
+    /// most this many in a row, so that an unstable crack advances gradually under the viscous
+    /// term and the load drops at fixed displacement; loading resumes once a step is quiet (no
+    /// insertion, load steady to 0.1 %).
+    #[serde(default)]
+    pub relaxation_steps: usize,
     /// Stall acceptance (-): when every Newton phase (consistent, secant, consistent, secant)
     /// fails but the best iterate's relative residual is at most this, the attempt is accepted
     /// and counted in `summary.json` (`stalled_attempts`) and the history's `relative_residual`.
@@ -483,6 +490,7 @@ impl Default for SolverConfig {
             line_search: true,
             stall_tolerance: None,
             viscosity: 0.0,
+            relaxation_steps: 0,
             max_damage_rounds: default_rounds(),
         }
     }

@@ -182,6 +182,10 @@ impl Termination {
     }
 }
 
+/// Relaxation steps taken (pseudo-time steps at fixed U, `solver.relaxation_steps`).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct RelaxationSteps(pub usize);
+
 /// Set by a Ctrl-C handler; the load stepper stops cleanly at the next increment boundary.
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
@@ -195,9 +199,59 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
     let du_min = du0 * case.load.min_increment_fraction;
     let du_max = du0 * case.load.max_increment_factor;
     let mut du = du0;
+    // Relaxation (solver.relaxation_steps > 0 with viscosity): pseudo-time steps at fixed U.
+    let mut relaxing = false;
+    let mut relax_steps = 0usize;
     loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
             return Termination::Interrupted;
+        }
+        if relaxing {
+            // Hold U and advance pseudo-time by ΔU_min/U_max: the viscous regularisation lets an
+            // unstable crack advance gradually, and the load drops at fixed displacement.
+            let committed = world.resource::<LoadState>().committed;
+            let f_before = world.resource::<History>().rows.last().map(|r| r.reaction_force_n).unwrap_or(0.0);
+            {
+                let mut l = world.resource_mut::<LoadState>();
+                l.applied = committed;
+                l.pseudo_dt = du_min / case.load.max_displacement;
+            }
+            world.run_schedule(Increment);
+            world.resource_mut::<LoadState>().pseudo_dt = 0.0;
+            let eq = world.resource::<Equilibrium>().clone();
+            if !eq.converged {
+                systems::damage::rollback_pending_damage(world);
+                systems::crack::rollback_augmentation(world);
+                return Termination::NoConvergence(format!(
+                    "relaxation step at fixed U failed: {}",
+                    eq.failure.unwrap_or_default()
+                ));
+            }
+            systems::crack::clear_augmentation_undo(world);
+            world.resource_mut::<RelaxationSteps>().0 += 1;
+            on_increment(world);
+            relax_steps += 1;
+            let h = world.resource::<History>();
+            let (last, f_after) = h
+                .rows
+                .last()
+                .map(|r| (r.nominal_stress_mpa, r.reaction_force_n))
+                .unwrap_or((0.0, 0.0));
+            if h.peak_stress > 0.0 && last < case.load.stop_load_fraction * h.peak_stress {
+                return Termination::LoadDrop;
+            }
+            // Quiet (no insertion round, load steady to 0.1 %): resume loading at the smallest step.
+            if eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
+                relaxing = false;
+                du = du_min;
+            }
+            if relax_steps > case.solver.relaxation_steps {
+                return Termination::NoConvergence(format!(
+                    "still not at rest after {} relaxation steps at fixed U",
+                    case.solver.relaxation_steps
+                ));
+            }
+            continue;
         }
         let committed = world.resource::<LoadState>().committed;
         if committed >= case.load.max_displacement * (1.0 - 1e-12) {
@@ -218,11 +272,16 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             if eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1) {
                 du = (du * 1.5).min(du_max);
             }
+            relax_steps = 0;
         } else {
             systems::damage::rollback_pending_damage(world);
             systems::crack::rollback_augmentation(world);
             du *= 0.5;
             if du < du_min * (1.0 - 1e-12) {
+                if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
+                    relaxing = true;
+                    continue;
+                }
                 return Termination::NoConvergence(eq.failure.unwrap_or_default());
             }
         }

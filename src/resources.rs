@@ -131,6 +131,8 @@ pub struct LoadState {
     pub committed: f64,
     /// Number of converged increments so far.
     pub increment: usize,
+    /// Pseudo-time step of a relaxation step at fixed U (0: the increment's ΔU/U_max).
+    pub pseudo_dt: f64,
 }
 
 /// Outcome of the last equilibrium attempt.

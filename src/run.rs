@@ -105,6 +105,8 @@ pub struct Summary {
     pub peak_memory_mib: f64,
     /// Newton attempts accepted by the stall rule (`solver.stall_tolerance`).
     pub stalled_attempts: usize,
+    /// Relaxation steps at fixed U taken (`solver.relaxation_steps`).
+    pub relaxation_steps: usize,
     /// Dofs at the end (ghost dofs added by augmentation included).
     pub dofs_end: usize,
     /// Crack instances at the end.
@@ -219,6 +221,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
             h.rows[..upto].iter().map(|r| r.max_fibre_strain_delaminated).fold(0.0, f64::max)
         },
         stalled_attempts: world.resource::<crate::systems::solve::StalledIncrements>().0,
+        relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,
         dofs_end: world.resource::<Dofs>().map.n_dofs,
         cracks: h.rows.last().map(|r| r.cracks).unwrap_or(0),
         model: report.clone(),

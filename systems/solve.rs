@@ -39,7 +39,11 @@ pub fn solve_equilibrium(world: &mut World) {
         // Pseudo-time of the increment for the viscous regularisation: ΔU / U_max.
         let umax = world.resource::<Case>().0.load.max_displacement;
         let l = world.resource::<crate::resources::LoadState>();
-        let dt = ((l.applied - l.committed) / umax).abs();
+        let dt = if l.pseudo_dt > 0.0 {
+            l.pseudo_dt
+        } else {
+            ((l.applied - l.committed) / umax).abs()
+        };
         world.resource_mut::<crate::resources::TangentMode>().viscosity =
             if settings.viscosity > 0.0 && dt > 0.0 { settings.viscosity / dt } else { 0.0 };
     }
