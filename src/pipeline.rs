@@ -103,7 +103,11 @@ pub fn add_schedules(world: &mut World) {
             .chain()
             .in_set(Stage::Measure),
         systems::commit::commit_state.in_set(Stage::Commit),
-        (systems::output::log_history, systems::output::log_crack_pattern, systems::output::log_rerun)
+        (
+            systems::output::log_history,
+            systems::output::log_crack_pattern,
+            systems::output::log_rerun,
+        )
             .chain()
             .in_set(Stage::Log),
     ));
@@ -210,7 +214,12 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             // Hold U and advance pseudo-time by ΔU_min/U_max: the viscous regularisation lets an
             // unstable crack advance gradually, and the load drops at fixed displacement.
             let committed = world.resource::<LoadState>().committed;
-            let f_before = world.resource::<History>().rows.last().map(|r| r.reaction_force_n).unwrap_or(0.0);
+            let f_before = world
+                .resource::<History>()
+                .rows
+                .last()
+                .map(|r| r.reaction_force_n)
+                .unwrap_or(0.0);
             {
                 let mut l = world.resource_mut::<LoadState>();
                 l.applied = committed;

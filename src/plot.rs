@@ -159,7 +159,13 @@ impl Plot {
         for (k, (name, colour, pts)) in self.series.iter().enumerate() {
             let mut d = String::new();
             for p in pts.iter().filter(|p| p[0].is_finite() && p[1].is_finite()) {
-                let _ = write!(d, "{}{:.1} {:.1}", if d.is_empty() { "M" } else { " L" }, px(p[0]), py(p[1]));
+                let _ = write!(
+                    d,
+                    "{}{:.1} {:.1}",
+                    if d.is_empty() { "M" } else { " L" },
+                    px(p[0]),
+                    py(p[1])
+                );
             }
             let _ = writeln!(
                 s,

@@ -121,20 +121,37 @@ mod tests {
     #[test]
     fn filled_square_covers_its_pixels_only() {
         let mut c = Canvas::new(10, 10);
-        let black = Paint { rgb: [0, 0, 0], alpha: 1.0 };
+        let black = Paint {
+            rgb: [0, 0, 0],
+            alpha: 1.0,
+        };
         c.fill_convex(&[[2.0, 2.0], [6.0, 2.0], [6.0, 6.0], [2.0, 6.0]], black);
         let dark = c.rgb.chunks(3).filter(|p| p[0] == 0).count();
         assert_eq!(dark, 16);
         // Half opacity over white is mid grey.
         let mut g = Canvas::new(1, 1);
-        g.fill_convex(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], Paint { rgb: [0, 0, 0], alpha: 0.5 });
+        g.fill_convex(
+            &[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+            Paint {
+                rgb: [0, 0, 0],
+                alpha: 0.5,
+            },
+        );
         assert_eq!(g.rgb[0], 128);
     }
 
     #[test]
     fn line_width() {
         let mut c = Canvas::new(20, 20);
-        c.line([2.0, 10.0], [18.0, 10.0], 2.0, Paint { rgb: [0, 0, 0], alpha: 1.0 });
+        c.line(
+            [2.0, 10.0],
+            [18.0, 10.0],
+            2.0,
+            Paint {
+                rgb: [0, 0, 0],
+                alpha: 1.0,
+            },
+        );
         let col: Vec<u8> = (0..20).map(|y| c.rgb[3 * (y * 20 + 10)]).collect();
         assert_eq!(col.iter().filter(|&&v| v == 0).count(), 2);
     }

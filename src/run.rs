@@ -208,9 +208,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
             .unwrap_or(0.0),
         split_length_at_peak_mm: peak_row.map(|r| r.split_length_mm).unwrap_or(0.0),
         transverse_crack_density_per_mm: peak_row.map(|r| r.transverse_crack_density_per_mm).unwrap_or(0.0),
-        open_transverse_crack_density_per_mm: peak_row
-            .map(|r| r.open_transverse_crack_density_per_mm)
-            .unwrap_or(0.0),
+        open_transverse_crack_density_per_mm: peak_row.map(|r| r.open_transverse_crack_density_per_mm).unwrap_or(0.0),
         delamination_wedge_angle_deg: peak_row.map(|r| r.delamination_angle_deg).unwrap_or(0.0),
         max_fibre_strain_in_delaminated_zone: {
             let upto = h
@@ -218,7 +216,10 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
                 .iter()
                 .position(|r| r.nominal_stress_mpa >= h.peak_stress)
                 .map_or(h.rows.len(), |i| i + 1);
-            h.rows[..upto].iter().map(|r| r.max_fibre_strain_delaminated).fold(0.0, f64::max)
+            h.rows[..upto]
+                .iter()
+                .map(|r| r.max_fibre_strain_delaminated)
+                .fold(0.0, f64::max)
         },
         stalled_attempts: world.resource::<crate::systems::solve::StalledIncrements>().0,
         relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,
@@ -253,8 +254,7 @@ pub fn run_case_with(
         std::fs::create_dir_all(dir).map_err(|e| out_err(dir, e))?;
         let csv = CsvSink::create(dir).map_err(|e| out_err(&dir.join("history.csv"), e))?;
         world.insert_resource(csv);
-        let patterns =
-            crate::output::PatternSink::create(dir).map_err(|e| out_err(&dir.join("patterns.jsonl"), e))?;
+        let patterns = crate::output::PatternSink::create(dir).map_err(|e| out_err(&dir.join("patterns.jsonl"), e))?;
         world.insert_resource(patterns);
         #[cfg(feature = "rerun")]
         if opts.rerun && case.output.rerun {

@@ -288,7 +288,11 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
     // Secant stiffness σ/U at the peak over that of the first increment (the initial modulus of
     // the summary is the same first-increment secant, divided by the modelled length).
     let k = |i: usize| if u[i] > 0.0 { stress[i] / u[i] } else { 0.0 };
-    let ratio = if !stress.is_empty() && k(0) > 0.0 { k(ipk) / k(0) } else { 0.0 };
+    let ratio = if !stress.is_empty() && k(0) > 0.0 {
+        k(ipk) / k(0)
+    } else {
+        0.0
+    };
     checks.push(Check {
         quantity: "stress–displacement: secant stiffness at the peak / initial".into(),
         target: fmt_r(r, ""),
@@ -311,7 +315,11 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
         reported_only: false,
     });
 
-    if let Some(eps) = t.get("targets").and_then(|x| x.get("fibre_rupture_strain")).and_then(|x| x.as_float()) {
+    if let Some(eps) = t
+        .get("targets")
+        .and_then(|x| x.get("fibre_rupture_strain"))
+        .and_then(|x| x.as_float())
+    {
         let m = s.get("max_fibre_strain_in_delaminated_zone").and_then(|v| v.as_f64());
         checks.push(Check {
             quantity: "largest 0° fibre strain in the delaminated zone".into(),
@@ -388,7 +396,9 @@ fn write_plots(
     let init = range(t, "split_initiation_fraction", tpath)?;
     let dens = range(t, "transverse_crack_density_per_mm", tpath)?;
     let pts = |x: &[f64], y: &[f64]| -> Vec<[f64; 2]> {
-        std::iter::once([0.0, 0.0]).chain(x.iter().zip(y).map(|(a, b)| [*a, *b])).collect()
+        std::iter::once([0.0, 0.0])
+            .chain(x.iter().zip(y).map(|(a, b)| [*a, *b]))
+            .collect()
     };
     let blue = "#1f5fbf".to_string();
     let strength_band = Band::Y(strength[0], strength[1], "test: ultimate strength".into());
@@ -489,16 +499,27 @@ fn write_patterns(out: &Path, t: &toml::Table, peak: f64) -> Result<(), Validate
     if lines.is_empty() {
         return Ok(());
     }
-    let g = |k: &str, d: f64| t.get("geometry").and_then(|x| x.get(k)).and_then(|x| x.as_float()).unwrap_or(d);
+    let g = |k: &str, d: f64| {
+        t.get("geometry")
+            .and_then(|x| x.get(k))
+            .and_then(|x| x.as_float())
+            .unwrap_or(d)
+    };
     let (w, a, ang) = (g("width", 20.0), g("notch_depth", 5.0), g("notch_angle_deg", 60.0));
     let ipk = (0..lines.len()).fold(0, |b, i| if lines[i].stress > lines[b].stress { i } else { b });
     for pct in [25usize, 65, 100] {
         let target = peak * pct as f64 / 100.0;
-        let pick = (0..=ipk).rev().find(|&i| lines[i].stress <= target * (1.0 + 1e-12)).unwrap_or(0);
+        let pick = (0..=ipk)
+            .rev()
+            .find(|&i| lines[i].stress <= target * (1.0 + 1e-12))
+            .unwrap_or(0);
         let scene = pattern_scene(&lines[pick], pct, w / 2.0, a, ang);
         write(out.join(format!("crack_pattern_{pct}.svg")), &scene.to_svg())?;
         let png = out.join(format!("crack_pattern_{pct}.png"));
-        scene.to_canvas().save_png(&png).map_err(|source| ValidateError::Io { path: png, source })?;
+        scene
+            .to_canvas()
+            .save_png(&png)
+            .map_err(|source| ValidateError::Io { path: png, source })?;
     }
     Ok(())
 }
@@ -523,7 +544,12 @@ fn hex(p: Paint) -> String {
 
 impl Scene {
     fn to_svg(&self) -> String {
-        let pts = |v: &[[f64; 2]]| v.iter().map(|q| format!("{:.1},{:.1}", q[0], q[1])).collect::<Vec<_>>().join(" ");
+        let pts = |v: &[[f64; 2]]| {
+            v.iter()
+                .map(|q| format!("{:.1},{:.1}", q[0], q[1]))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
         let mut s = String::new();
         let _ = writeln!(
             s,
@@ -531,7 +557,13 @@ impl Scene {
             self.width, self.height
         );
         for (poly, p) in &self.fills {
-            let _ = writeln!(s, r#"<polygon points="{}" fill="{}" fill-opacity="{:.2}"/>"#, pts(poly), hex(*p), p.alpha);
+            let _ = writeln!(
+                s,
+                r#"<polygon points="{}" fill="{}" fill-opacity="{:.2}"/>"#,
+                pts(poly),
+                hex(*p),
+                p.alpha
+            );
         }
         for poly in &self.outlines {
             let _ = writeln!(s, r#"<polygon points="{}" fill="none" stroke="black"/>"#, pts(poly));
@@ -549,7 +581,13 @@ impl Scene {
             );
         }
         for (at, size, text) in &self.texts {
-            let _ = writeln!(s, r#"<text x="{:.1}" y="{:.1}" font-size="{size}">{}</text>"#, at[0], at[1], esc_xml(text));
+            let _ = writeln!(
+                s,
+                r#"<text x="{:.1}" y="{:.1}" font-size="{size}">{}</text>"#,
+                at[0],
+                at[1],
+                esc_xml(text)
+            );
         }
         s.push_str("</svg>\n");
         s
@@ -560,7 +598,10 @@ impl Scene {
         for (poly, p) in &self.fills {
             c.fill_convex(poly, *p);
         }
-        let black = Paint { rgb: [0, 0, 0], alpha: 1.0 };
+        let black = Paint {
+            rgb: [0, 0, 0],
+            alpha: 1.0,
+        };
         for poly in &self.outlines {
             for i in 0..poly.len() {
                 c.line(poly[i], poly[(i + 1) % poly.len()], 1.0, black);
@@ -604,7 +645,10 @@ fn pattern_scene(p: &PatternLine, pct: usize, half_w: f64, a: f64, angle_deg: f6
     scene.texts.push((
         [m, 20.0],
         14.0,
-        format!("Damage at {pct} % of the peak load: increment {}, {:.1} MPa", p.increment, p.stress),
+        format!(
+            "Damage at {pct} % of the peak load: increment {}, {:.1} MPa",
+            p.increment, p.stress
+        ),
     ));
     let tip_y = half_w - a;
     let flank_x = a * (0.5 * angle_deg).to_radians().tan();
@@ -615,7 +659,13 @@ fn pattern_scene(p: &PatternLine, pct: usize, half_w: f64, a: f64, angle_deg: f6
         for q in &p.interfaces {
             let grey = if q[8] >= 2.0 { 85 } else { 204 };
             let poly = (0..4).map(|k| px(q[2 * k], q[2 * k + 1])).collect();
-            scene.fills.push((poly, Paint { rgb: [grey; 3], alpha: 1.0 }));
+            scene.fills.push((
+                poly,
+                Paint {
+                    rgb: [grey; 3],
+                    alpha: 1.0,
+                },
+            ));
         }
         // Outline with the notch: (0,0) → (xmax,0) → (xmax,W/2) → (flank_x,W/2) → tip → (0,0).
         scene.outlines.push(vec![
@@ -632,7 +682,9 @@ fn pattern_scene(p: &PatternLine, pct: usize, half_w: f64, a: f64, angle_deg: f6
                 _ => [0x2c, 0xa0, 0x2c],
             };
             let alpha = 0.35 + 0.65 * seg[6].clamp(0.0, 1.0);
-            scene.lines.push((px(seg[2], seg[3]), px(seg[4], seg[5]), 2.0, Paint { rgb, alpha }));
+            scene
+                .lines
+                .push((px(seg[2], seg[3]), px(seg[4], seg[5]), 2.0, Paint { rgb, alpha }));
         }
     }
     let h = scene.height;

@@ -23,7 +23,10 @@ pub enum PointState {
 }
 
 /// The [`PointState`] of an interface point under its interface model.
-pub fn interface_point_state(model: &crate::resources::InterfaceModel, st: &crate::cohesive::CohesivePoint) -> PointState {
+pub fn interface_point_state(
+    model: &crate::resources::InterfaceModel,
+    st: &crate::cohesive::CohesivePoint,
+) -> PointState {
     if st.failed {
         return PointState::Failed;
     }
@@ -225,7 +228,10 @@ pub fn crack_measures(world: &mut World) -> CrackMeasures {
     let transverse: Vec<&(Entity, CrackInstance)> =
         cracks.iter().filter(|(_, c)| c.kind == CrackKind::Transverse).collect();
     m.transverse = transverse.len();
-    let is_open = |e: &Entity| segs.iter().any(|(s, sp)| s.crack == *e && sp.trial.iter().any(|p| p.failed));
+    let is_open = |e: &Entity| {
+        segs.iter()
+            .any(|(s, sp)| s.crack == *e && sp.trial.iter().any(|p| p.failed))
+    };
     let open: Vec<&(Entity, CrackInstance)> = transverse.iter().copied().filter(|(e, _)| is_open(e)).collect();
     m.open_transverse = open.len();
     match (y_tip, &case.geometry) {

@@ -25,7 +25,10 @@ pub fn log_crack_pattern(
     mut t: ResMut<StageTimers>,
     segments: Query<(&crate::components::CohesiveSegment, &crate::components::SegmentPoints)>,
     cracks: Query<&crate::components::CrackInstance>,
-    interfaces: Query<(&crate::components::InterfaceElement, &crate::components::InterfacePoints)>,
+    interfaces: Query<(
+        &crate::components::InterfaceElement,
+        &crate::components::InterfacePoints,
+    )>,
     models: Res<crate::resources::InterfaceModels>,
 ) {
     use crate::systems::measure::{interface_point_state, PointState};
@@ -34,7 +37,10 @@ pub fn log_crack_pattern(
         return;
     }
     let t0 = std::time::Instant::now();
-    let mut line = format!("{{\"increment\":{},\"stress\":{},\"segments\":[", m.increment, m.nominal_stress_mpa);
+    let mut line = format!(
+        "{{\"increment\":{},\"stress\":{},\"segments\":[",
+        m.increment, m.nominal_stress_mpa
+    );
     let mut rows: Vec<(usize, u8, [f64; 4], f64)> = segments
         .iter()
         .map(|(seg, pts)| {
@@ -48,7 +54,11 @@ pub fn log_crack_pattern(
         })
         .collect();
     // A fixed order (entity iteration order may differ between runs of different histories).
-    rows.sort_by(|a, b| (a.0, a.2[0], a.2[1]).partial_cmp(&(b.0, b.2[0], b.2[1])).unwrap_or(std::cmp::Ordering::Equal));
+    rows.sort_by(|a, b| {
+        (a.0, a.2[0], a.2[1])
+            .partial_cmp(&(b.0, b.2[0], b.2[1]))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
     for (k, (ply, kind, p, d)) in rows.iter().enumerate() {
         let _ = write!(
             line,
@@ -66,8 +76,11 @@ pub fn log_crack_pattern(
     let mut quads: Vec<(usize, u8)> = interfaces
         .iter()
         .filter_map(|(ie, ip)| {
-            let states: Vec<PointState> =
-                ip.trial.iter().map(|p| interface_point_state(&models.0[ie.index], p)).collect();
+            let states: Vec<PointState> = ip
+                .trial
+                .iter()
+                .map(|p| interface_point_state(&models.0[ie.index], p))
+                .collect();
             if states.contains(&PointState::Failed) {
                 Some((ie.quad, 2))
             } else if states.contains(&PointState::Softening) {

@@ -44,8 +44,11 @@ pub fn solve_equilibrium(world: &mut World) {
         } else {
             ((l.applied - l.committed) / umax).abs()
         };
-        world.resource_mut::<crate::resources::TangentMode>().viscosity =
-            if settings.viscosity > 0.0 && dt > 0.0 { settings.viscosity / dt } else { 0.0 };
+        world.resource_mut::<crate::resources::TangentMode>().viscosity = if settings.viscosity > 0.0 && dt > 0.0 {
+            settings.viscosity / dt
+        } else {
+            0.0
+        };
     }
     let mut eq = Equilibrium::default();
     // (mechanical energy U + D at the last equilibrium, ruptures pending before its damage round)
@@ -374,7 +377,13 @@ fn newton(
                 .sum();
             let contact: usize = qs
                 .iter(world)
-                .map(|p| p.trial.iter().zip(&p.out).filter(|(t, o)| t.failed && o.separation[0] < 0.0).count())
+                .map(|p| {
+                    p.trial
+                        .iter()
+                        .zip(&p.out)
+                        .filter(|(t, o)| t.failed && o.separation[0] < 0.0)
+                        .count()
+                })
                 .sum();
             eprintln!(
                 "newton it {iters} rel {rel:.3e} fref {fref:.3e} failed interface pts {fi} segment pts {fs} of {ns} segs; \

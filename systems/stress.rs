@@ -32,7 +32,11 @@ pub fn extrapolate_gauss_stress(points: &[[f64; 3]], stress: &[[f64; 3]], xi: f6
         return None;
     }
     let g = points[0][0].abs();
-    if g <= 0.0 || points.iter().any(|p| (p[0].abs() - g).abs() > 1e-12 || (p[1].abs() - g).abs() > 1e-12) {
+    if g <= 0.0
+        || points
+            .iter()
+            .any(|p| (p[0].abs() - g).abs() > 1e-12 || (p[1].abs() - g).abs() > 1e-12)
+    {
         return None;
     }
     let mut out = [0.0; 3];

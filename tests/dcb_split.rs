@@ -95,14 +95,23 @@ fn branch(o: &RunOutcome) -> Vec<(f64, f64, f64)> {
     for (a, b) in h.rows.iter().zip(h.rows.iter().skip(1)) {
         let d = b.applied_displacement_mm;
         let dw = b.external_work_mj - a.external_work_mj;
-        let loss = (dw - (b.stored_energy_mj - a.stored_energy_mj) - (b.dissipated_energy_mj - a.dissipated_energy_mj)) / dw;
+        let loss =
+            (dw - (b.stored_energy_mj - a.stored_energy_mj) - (b.dissipated_energy_mj - a.dissipated_energy_mj)) / dw;
         let ratio = b.reaction_force_n / beam_load(d);
-        println!("δ {d:.3} mm: P {:.4} N, P/P_beam {ratio:.4}, work not accounted for {:.1} %", b.reaction_force_n, 100.0 * loss);
+        println!(
+            "δ {d:.3} mm: P {:.4} N, P/P_beam {ratio:.4}, work not accounted for {:.1} %",
+            b.reaction_force_n,
+            100.0 * loss
+        );
         if d >= 0.2 - 1e-9 {
             out.push((d, ratio, loss));
         }
     }
-    assert!(out.len() >= 5, "the run reached δ = {:?}", h.rows.last().map(|r| r.applied_displacement_mm));
+    assert!(
+        out.len() >= 5,
+        "the run reached δ = {:?}",
+        h.rows.last().map(|r| r.applied_displacement_mm)
+    );
     out
 }
 

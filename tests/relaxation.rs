@@ -49,7 +49,13 @@ fn unstable_crack_relaxes_to_a_load_drop_at_fixed_displacement() {
     let h = o.world.resource::<History>();
     let rows = &h.rows;
     let last = rows.last().unwrap();
-    let ipk = (0..rows.len()).fold(0, |b, i| if rows[i].nominal_stress_mpa > rows[b].nominal_stress_mpa { i } else { b });
+    let ipk = (0..rows.len()).fold(0, |b, i| {
+        if rows[i].nominal_stress_mpa > rows[b].nominal_stress_mpa {
+            i
+        } else {
+            b
+        }
+    });
     let u_peak = rows[ipk].applied_displacement_mm;
     let t = c.plies[0].thickness;
     let e2 = c.ply_material(0).e2;
@@ -81,12 +87,21 @@ fn unstable_crack_relaxes_to_a_load_drop_at_fixed_displacement() {
         .collect();
     assert_eq!(relaxed.len(), o.summary.relaxation_steps);
     for u in relaxed {
-        assert!((u - u_peak).abs() <= 1e-15 + 1e-3 * u_peak, "relaxed at U = {u}, peak at {u_peak}");
+        assert!(
+            (u - u_peak).abs() <= 1e-15 + 1e-3 * u_peak,
+            "relaxed at U = {u}, peak at {u_peak}"
+        );
     }
     let cohesive = last.crack_energy_mj - last.viscous_energy_mj;
     let crack_target = GIC * width * t;
-    assert!((cohesive - crack_target).abs() <= 0.02 * crack_target, "cohesive crack energy {cohesive}");
+    assert!(
+        (cohesive - crack_target).abs() <= 0.02 * crack_target,
+        "cohesive crack energy {cohesive}"
+    );
     let unbooked = last.external_work_mj - last.stored_energy_mj - last.dissipated_energy_mj;
     let expect = stored_peak - last.stored_energy_mj - last.dissipated_energy_mj;
-    assert!((unbooked - expect).abs() <= 0.01 * stored_peak, "{unbooked} vs {expect}");
+    assert!(
+        (unbooked - expect).abs() <= 0.01 * stored_peak,
+        "{unbooked} vs {expect}"
+    );
 }

@@ -166,7 +166,9 @@ fn snapshot(w: &World, h: f64, ny: usize) -> Snap {
             }
             let xm = xs / mine.len().max(1) as f64;
             *lines.entry((xm / h).floor() as i64).or_default() += 1;
-            if mine.iter().any(|(_, sp)| sp.trial.iter().any(|p| p.failed)) && !s.open_lines.iter().any(|&x| (x - xm).abs() < 0.5 * h) {
+            if mine.iter().any(|(_, sp)| sp.trial.iter().any(|p| p.failed))
+                && !s.open_lines.iter().any(|&x| (x - xm).abs() < 0.5 * h)
+            {
                 s.open_lines.push(xm);
             }
             if ci.quads.len() == ny && ci.tips.iter().all(|t| t.neighbour.is_none()) {
@@ -268,7 +270,11 @@ fn open5(h: f64) -> &'static Study {
 /// (number of open cracks, median spacing between consecutive open cracks) at the first increment
 /// at or above `sigma` (MPa).
 fn open_at(s: &Study, sigma: f64) -> (usize, f64) {
-    let p = s.snaps.iter().find(|p| p.sigma >= sigma).expect("the run reached the stress");
+    let p = s
+        .snaps
+        .iter()
+        .find(|p| p.sigma >= sigma)
+        .expect("the run reached the stress");
     let mut sp: Vec<f64> = p.open_lines.windows(2).map(|w| w[1] - w[0]).collect();
     sp.sort_by(|a, b| a.partial_cmp(b).unwrap());
     (p.open_lines.len(), if sp.is_empty() { 0.0 } else { sp[sp.len() / 2] })
@@ -449,11 +455,20 @@ fn open_crack_spacing_follows_shear_lag_and_not_the_mesh() {
     for sigma in [330.0, 355.0] {
         let (nc, mc) = open_at(c, sigma);
         let (nf, mf) = open_at(f, sigma);
-        eprintln!("σ {sigma}: open cracks {nc} / {nf}, median spacing {mc:.3} / {mf:.3} mm, 2/λ = {:.3}", 2.0 / c.lambda);
+        eprintln!(
+            "σ {sigma}: open cracks {nc} / {nf}, median spacing {mc:.3} / {mf:.3} mm, 2/λ = {:.3}",
+            2.0 / c.lambda
+        );
         let (a, b) = (nc as f64, nf as f64);
-        assert!((a - b).abs() <= (0.25 * a.max(b)).max(1.0), "σ {sigma}: {nc} vs {nf} open cracks");
+        assert!(
+            (a - b).abs() <= (0.25 * a.max(b)).max(1.0),
+            "σ {sigma}: {nc} vs {nf} open cracks"
+        );
         if sigma == 330.0 {
-            assert!(mc >= 2.0 / c.lambda && mf >= 2.0 / f.lambda, "median spacing {mc} / {mf}");
+            assert!(
+                mc >= 2.0 / c.lambda && mf >= 2.0 / f.lambda,
+                "median spacing {mc} / {mf}"
+            );
         }
     }
 }

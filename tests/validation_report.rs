@@ -35,7 +35,12 @@ fn report_of_a_stopped_run() {
     assert!(o.termination.is_success());
     let r = validate_dir(&dir, &default_targets()).unwrap();
     assert!(!r.ultimate_failure_reached, "U = 0.2 mm is far below failure");
-    let row = |q: &str| r.checks.iter().find(|c| c.quantity.starts_with(q)).unwrap_or_else(|| panic!("row {q}"));
+    let row = |q: &str| {
+        r.checks
+            .iter()
+            .find(|c| c.quantity.starts_with(q))
+            .unwrap_or_else(|| panic!("row {q}"))
+    };
     assert_eq!(row("ultimate strength").pass, None);
     assert_eq!(row("delamination wedge").pass, None);
     assert_eq!(row("transverse crack density").pass, None);
@@ -54,8 +59,17 @@ fn report_of_a_stopped_run() {
     assert!(ratio <= 1.0 + 1e-9 && ratio > 0.95, "secant/initial {ratio}");
 
     let md = std::fs::read_to_string(dir.join("validation.md")).unwrap();
-    assert_eq!(md.matches("\n| ").count(), r.checks.len() + 2, "one table row per check (+ header and rule):\n{md}");
-    for name in ["stress_displacement", "split_length", "crack_density", "delaminated_area"] {
+    assert_eq!(
+        md.matches("\n| ").count(),
+        r.checks.len() + 2,
+        "one table row per check (+ header and rule):\n{md}"
+    );
+    for name in [
+        "stress_displacement",
+        "split_length",
+        "crack_density",
+        "delaminated_area",
+    ] {
         let svg = std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{name}");
         assert!(svg.contains("test: "), "{name} shows a test band");
@@ -83,9 +97,15 @@ fn missing_history_names_the_file() {
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("summary.json"), "{\"case\": \"x\", \"peak_nominal_stress_mpa\": 1.0, \"initial_modulus_mpa\": 1.0, \"termination\": \"reached U_max\", \"split_initiation_stress_mpa\": 0, \"delamination_wedge_angle_deg\": 0, \"transverse_crack_density_per_mm\": 0}").unwrap();
     let e = validate_dir(&dir, &default_targets()).unwrap_err();
-    assert!(matches!(&e, ValidateError::Io { path, .. } if path.ends_with("history.csv")), "{e}");
+    assert!(
+        matches!(&e, ValidateError::Io { path, .. } if path.ends_with("history.csv")),
+        "{e}"
+    );
     std::fs::write(dir.join("history.csv"), "increment,nominal_stress_mpa\n1,abc\n").unwrap();
     let e = validate_dir(&dir, &default_targets()).unwrap_err();
-    assert!(e.to_string().contains("history.csv") && e.to_string().contains("abc"), "{e}");
+    assert!(
+        e.to_string().contains("history.csv") && e.to_string().contains("abc"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -116,9 +116,16 @@ fn viscous_force_tangent_and_energy() {
     }
     let scale = expect.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     for j in 0..16 {
-        assert!(((b.f[j] - a.f[j]) - expect[j]).abs() <= 1e-12 * scale.max(1.0), "dof {j}");
+        assert!(
+            ((b.f[j] - a.f[j]) - expect[j]).abs() <= 1e-12 * scale.max(1.0),
+            "dof {j}"
+        );
     }
-    assert!((b.viscous - energy).abs() <= 1e-12 * energy, "{} vs {energy}", b.viscous);
+    assert!(
+        (b.viscous - energy).abs() <= 1e-12 * energy,
+        "{} vs {energy}",
+        b.viscous
+    );
     assert!((b.dissipated - a.dissipated - energy).abs() <= 1e-12 * b.dissipated.max(1e-30));
     // Tangent against central differences.
     let h = 1e-9;
@@ -130,7 +137,11 @@ fn viscous_force_tangent_and_energy() {
         let (fp, fm) = (eval(&up, &c, z).f, eval(&um, &c, z).f);
         for i in 0..16 {
             let fd = (fp[i] - fm[i]) / (2.0 * h);
-            assert!((b.k[i * 16 + j] - fd).abs() <= 1e-5 * kscale, "K[{i},{j}] {} vs {fd}", b.k[i * 16 + j]);
+            assert!(
+                (b.k[i * 16 + j] - fd).abs() <= 1e-5 * kscale,
+                "K[{i},{j}] {} vs {fd}",
+                b.k[i * 16 + j]
+            );
         }
     }
     // ζ = 0 is the unregularised kernel, bit for bit.
