@@ -250,6 +250,29 @@ pub fn add_viscous(
     }
 }
 
+/// One cohesive point inside a Newton attempt: the law evaluated from the committed state
+/// (failed for good if [`CohesiveMode::sticky_failure`] and the previous trial failed), the
+/// tangent of the mode (consistent or secant), and the viscous regularisation added to both.
+/// Returns the response (its state is the new trial state) and the per-mode tangent.
+pub fn evaluate_cohesive_point<L: crate::cohesive::CohesiveLaw + ?Sized>(
+    law: &L,
+    mode: CohesiveMode,
+    committed: &CohesivePoint,
+    previous_trial: &CohesivePoint,
+    sep: [f64; 3],
+) -> (crate::cohesive::CohesiveResponse, [f64; 3]) {
+    let mut base = *committed;
+    base.failed |= mode.sticky_failure && previous_trial.failed;
+    let mut r = law.evaluate(&base, sep);
+    let kt = if mode.secant {
+        secant_tangent(&r, sep)
+    } else {
+        r.tangent
+    };
+    let z = add_viscous(mode, &base, sep, &mut r);
+    (r, kt.map(|k| k + z))
+}
+
 /// Secant replacement of a softening tangent: where the consistent tangent of a mode is negative
 /// (softening branch), use the secant `t/δ ≥ 0` instead; the matrix then stays positive
 /// semi-definite. Used by the Newton loop's robust fallback (convergence becomes linear).
@@ -312,16 +335,7 @@ pub fn interface_kernel(
             }
             InterfaceLaw::Cohesive(l) => {
                 let sep = [0.0, s[0], s[1]];
-                let mut base = committed[p];
-                base.failed |= mode.sticky_failure && trial[p].failed;
-                let mut r = l.evaluate(&base, sep);
-                let kt = if mode.secant {
-                    secant_tangent(&r, sep)
-                } else {
-                    r.tangent
-                };
-                let z = add_viscous(mode, &base, sep, &mut r);
-                let kt = kt.map(|k| k + z);
+                let (r, kt) = evaluate_cohesive_point(l, mode, &committed[p], &trial[p], sep);
                 trial[p] = r.state;
                 energy.viscous += r.state.viscous_energy * da;
                 (
@@ -440,16 +454,7 @@ pub fn crack_segment(
             w[0] * tangent[0] + w[1] * tangent[1],
             0.0,
         ];
-        let mut base = committed[p];
-        base.failed |= mode.sticky_failure && trial[p].failed;
-        let mut r = law.evaluate(&base, sep);
-        let kt = if mode.secant {
-            secant_tangent(&r, sep)
-        } else {
-            r.tangent
-        };
-        let z = add_viscous(mode, &base, sep, &mut r);
-        let kt = kt.map(|k| k + z);
+        let (r, kt) = evaluate_cohesive_point(law, mode, &committed[p], &trial[p], sep);
         trial[p] = r.state;
         energy.viscous += r.state.viscous_energy * dl;
         out[p] = SegmentPointOut {

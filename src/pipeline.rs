@@ -193,6 +193,28 @@ pub struct RelaxationSteps(pub usize);
 /// Set by a Ctrl-C handler; the load stepper stops cleanly at the next increment boundary.
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
+/// Runs one increment at the load already set in [`LoadState`]. Converged: accepts it (clears the
+/// augmentation undo, shows it to `on_increment`) and returns Ok(whether the load has dropped
+/// below the stop fraction of the peak). Not converged: rolls the attempt back and returns Err.
+fn attempt_increment(
+    world: &mut World,
+    case: &crate::config::CaseConfig,
+    on_increment: &mut impl FnMut(&World),
+) -> Result<bool, Equilibrium> {
+    world.run_schedule(Increment);
+    let eq = world.resource::<Equilibrium>().clone();
+    if !eq.converged {
+        systems::damage::rollback_pending_damage(world);
+        systems::crack::rollback_augmentation(world);
+        return Err(eq);
+    }
+    systems::crack::clear_augmentation_undo(world);
+    on_increment(world);
+    let h = world.resource::<History>();
+    let last = h.rows.last().map(|r| r.nominal_stress_mpa).unwrap_or(0.0);
+    Ok(h.peak_stress > 0.0 && last < case.load.stop_load_fraction * h.peak_stress)
+}
+
 /// Load stepping with cut-back: advances U from the committed state by the current step, halves
 /// the step when equilibrium fails (the attempt leaves no trace: trial states are rebuilt from the
 /// committed ones), grows it by 1.5 after easy increments, and stops at U_max, at the load drop,
@@ -225,30 +247,29 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 l.applied = committed;
                 l.pseudo_dt = du_min / case.load.max_displacement;
             }
-            world.run_schedule(Increment);
+            let result = attempt_increment(world, &case, &mut on_increment);
             world.resource_mut::<LoadState>().pseudo_dt = 0.0;
-            let eq = world.resource::<Equilibrium>().clone();
-            if !eq.converged {
-                systems::damage::rollback_pending_damage(world);
-                systems::crack::rollback_augmentation(world);
-                return Termination::NoConvergence(format!(
-                    "relaxation step at fixed U failed: {}",
-                    eq.failure.unwrap_or_default()
-                ));
+            if result.is_ok() {
+                world.resource_mut::<RelaxationSteps>().0 += 1;
             }
-            systems::crack::clear_augmentation_undo(world);
-            world.resource_mut::<RelaxationSteps>().0 += 1;
-            on_increment(world);
+            match result {
+                Err(eq) => {
+                    return Termination::NoConvergence(format!(
+                        "relaxation step at fixed U failed: {}",
+                        eq.failure.unwrap_or_default()
+                    ));
+                }
+                Ok(true) => return Termination::LoadDrop,
+                Ok(false) => {}
+            }
             relax_steps += 1;
-            let h = world.resource::<History>();
-            let (last, f_after) = h
+            let eq = world.resource::<Equilibrium>().clone();
+            let f_after = world
+                .resource::<History>()
                 .rows
                 .last()
-                .map(|r| (r.nominal_stress_mpa, r.reaction_force_n))
-                .unwrap_or((0.0, 0.0));
-            if h.peak_stress > 0.0 && last < case.load.stop_load_fraction * h.peak_stress {
-                return Termination::LoadDrop;
-            }
+                .map(|r| r.reaction_force_n)
+                .unwrap_or(0.0);
             // Quiet (no insertion round, load steady to 0.1 %): resume loading at the smallest step.
             if eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
                 relaxing = false;
@@ -268,30 +289,24 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         }
         let target = (committed + du).min(case.load.max_displacement);
         world.resource_mut::<LoadState>().applied = target;
-        world.run_schedule(Increment);
-        let eq = world.resource::<Equilibrium>().clone();
-        if eq.converged {
-            systems::crack::clear_augmentation_undo(world);
-            on_increment(world);
-            let h = world.resource::<History>();
-            let last = h.rows.last().map(|r| r.nominal_stress_mpa).unwrap_or(0.0);
-            if h.peak_stress > 0.0 && last < case.load.stop_load_fraction * h.peak_stress {
-                return Termination::LoadDrop;
-            }
-            if eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1) {
-                du = (du * 1.5).min(du_max);
-            }
-            relax_steps = 0;
-        } else {
-            systems::damage::rollback_pending_damage(world);
-            systems::crack::rollback_augmentation(world);
-            du *= 0.5;
-            if du < du_min * (1.0 - 1e-12) {
-                if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
-                    relaxing = true;
-                    continue;
+        match attempt_increment(world, &case, &mut on_increment) {
+            Ok(true) => return Termination::LoadDrop,
+            Ok(false) => {
+                let eq = world.resource::<Equilibrium>();
+                if eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1) {
+                    du = (du * 1.5).min(du_max);
                 }
-                return Termination::NoConvergence(eq.failure.unwrap_or_default());
+                relax_steps = 0;
+            }
+            Err(eq) => {
+                du *= 0.5;
+                if du < du_min * (1.0 - 1e-12) {
+                    if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
+                        relaxing = true;
+                        continue;
+                    }
+                    return Termination::NoConvergence(eq.failure.unwrap_or_default());
+                }
             }
         }
     }

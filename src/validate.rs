@@ -152,6 +152,17 @@ fn range(t: &toml::Table, key: &str, path: &Path) -> Result<[f64; 2], ValidateEr
     }
 }
 
+/// Index of the first largest value (0 for none).
+fn peak_index(values: impl Iterator<Item = f64>) -> usize {
+    let mut best = (0, f64::NEG_INFINITY);
+    for (i, v) in values.enumerate() {
+        if v > best.1 {
+            best = (i, v);
+        }
+    }
+    best.0
+}
+
 fn within(v: f64, r: [f64; 2]) -> bool {
     v >= r[0] && v <= r[1]
 }
@@ -283,7 +294,7 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
     }
 
     let r = range(&t, "secant_to_initial_modulus_at_peak", &tpath)?;
-    let ipk = (0..stress.len()).fold(0, |b, i| if stress[i] > stress[b] { i } else { b });
+    let ipk = peak_index(stress.iter().copied());
     let u = h.col("applied_displacement_mm", &hpath)?;
     // Secant stiffness σ/U at the peak over that of the first increment (the initial modulus of
     // the summary is the same first-increment secant, divided by the modelled length).
@@ -506,7 +517,7 @@ fn write_patterns(out: &Path, t: &toml::Table, peak: f64) -> Result<(), Validate
             .unwrap_or(d)
     };
     let (w, a, ang) = (g("width", 20.0), g("notch_depth", 5.0), g("notch_angle_deg", 60.0));
-    let ipk = (0..lines.len()).fold(0, |b, i| if lines[i].stress > lines[b].stress { i } else { b });
+    let ipk = peak_index(lines.iter().map(|l| l.stress));
     for pct in [25usize, 65, 100] {
         let target = peak * pct as f64 / 100.0;
         let pick = (0..=ipk)

@@ -228,11 +228,16 @@ pub fn crack_measures(world: &mut World) -> CrackMeasures {
     let transverse: Vec<&(Entity, CrackInstance)> =
         cracks.iter().filter(|(_, c)| c.kind == CrackKind::Transverse).collect();
     m.transverse = transverse.len();
-    let is_open = |e: &Entity| {
-        segs.iter()
-            .any(|(s, sp)| s.crack == *e && sp.trial.iter().any(|p| p.failed))
-    };
-    let open: Vec<&(Entity, CrackInstance)> = transverse.iter().copied().filter(|(e, _)| is_open(e)).collect();
+    let open_cracks: std::collections::BTreeSet<Entity> = segs
+        .iter()
+        .filter(|(_, sp)| sp.trial.iter().any(|p| p.failed))
+        .map(|(s, _)| s.crack)
+        .collect();
+    let open: Vec<&(Entity, CrackInstance)> = transverse
+        .iter()
+        .copied()
+        .filter(|(e, _)| open_cracks.contains(e))
+        .collect();
     m.open_transverse = open.len();
     match (y_tip, &case.geometry) {
         (Some(yt), _) if m.split_length > 0.0 => {

@@ -76,18 +76,18 @@ pub fn log_crack_pattern(
     let mut quads: Vec<(usize, u8)> = interfaces
         .iter()
         .filter_map(|(ie, ip)| {
-            let states: Vec<PointState> = ip
+            // 2 delaminated (a failed point), 1 process zone (a softening point), else intact.
+            let level = ip
                 .trial
                 .iter()
-                .map(|p| interface_point_state(&models.0[ie.index], p))
-                .collect();
-            if states.contains(&PointState::Failed) {
-                Some((ie.quad, 2))
-            } else if states.contains(&PointState::Softening) {
-                Some((ie.quad, 1))
-            } else {
-                None
-            }
+                .map(|p| match interface_point_state(&models.0[ie.index], p) {
+                    PointState::Failed => 2u8,
+                    PointState::Softening => 1,
+                    PointState::Intact => 0,
+                })
+                .max()
+                .unwrap_or(0);
+            (level > 0).then_some((ie.quad, level))
         })
         .collect();
     quads.sort_unstable();
