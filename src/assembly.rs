@@ -166,11 +166,53 @@ pub fn scatter_element(
     }
 }
 
+/// Border terms of dissipation control for one element: with û the prescribed dofs' factors
+/// (`u_d = û_d U`), `rhs[free(a)] −= Σ_b k_ab û_b` over prescribed b (the column `−K_fp û`) and
+/// `kuu += Σ_{a,b prescribed} û_a k_ab û_b` (the corner `ûᵀ K_pp û`).
+#[inline]
+pub fn scatter_border(map: &DofMap, dofs: &[usize], k: &[f64], u_hat: &[f64], rhs: &mut [f64], kuu: &mut f64) {
+    let n = dofs.len();
+    for (b, &db) in dofs.iter().enumerate() {
+        let ub = u_hat[db];
+        if ub == 0.0 {
+            continue;
+        }
+        for (a, &da) in dofs.iter().enumerate() {
+            let i = map.free_index[da];
+            if i != NONE {
+                rhs[i as usize] -= k[a * n + b] * ub;
+            } else {
+                *kuu += u_hat[da] * k[a * n + b] * ub;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     //! Reference: the assembled pattern must contain exactly the union of element couplings
     //! (checked entry by entry on a two-element chain) and slots must address them.
     use super::*;
+
+    /// Reference: the border terms equal the explicit products of the element matrix,
+    /// `−K_fp û` and `ûᵀ K_pp û`, on a 4-dof element with two prescribed dofs.
+    #[test]
+    fn border_terms_are_the_prescribed_column_products() {
+        // dofs 0, 3 prescribed with factors 1 and 0.5; 1, 2 free.
+        let map = DofMap::new(4, &[(0, 1.0), (3, 0.5)]);
+        let dofs = [0usize, 1, 2, 3];
+        let k: Vec<f64> = (0..16).map(|i| (i as f64 * 0.37).sin() + if i % 5 == 0 { 4.0 } else { 0.0 }).collect();
+        let u_hat = [1.0, 0.0, 0.0, 0.5];
+        let mut rhs = vec![0.0; map.n_free];
+        let mut kuu = 0.0;
+        scatter_border(&map, &dofs, &k, &u_hat, &mut rhs, &mut kuu);
+        for &(a, i) in [(1usize, 0usize), (2, 1)].iter() {
+            let expect = -(k[a * 4] * 1.0 + k[a * 4 + 3] * 0.5);
+            assert!((rhs[i] - expect).abs() < 1e-15);
+        }
+        let expect_kuu = k[0] + 0.5 * k[3] + 0.5 * k[12] + 0.25 * k[15];
+        assert!((kuu - expect_kuu).abs() < 1e-14);
+    }
 
     #[test]
     fn pattern_and_slots() {

@@ -295,6 +295,17 @@ pub struct CrackingConfig {
     pub growth_stress: GrowthStress,
 }
 
+/// How the load stepper follows the equilibrium path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PathFollowing {
+    /// Displacement control throughout (the run stops at a snap-back).
+    #[default]
+    Displacement,
+    /// Displacement control until the first failed attempt, then dissipation control.
+    Dissipation,
+}
+
 /// Stress used by the growth check of an element across a crack tip.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -453,6 +464,17 @@ pub struct SolverConfig {
     /// insertion, load steady to 0.1 %).
     #[serde(default)]
     pub relaxation_steps: usize,
+    /// Path following (default "displacement"): "dissipation" switches to dissipation control
+    /// (the secant dissipation-based arc length, `systems::solve::DissipationConstraint`) at the
+    /// first failed displacement attempt, so that limit points and snap-backs are followed with U
+    /// and the load both free to fall.
+    #[serde(default)]
+    pub path_following: PathFollowing,
+    /// First dissipation step τ under dissipation control (mJ, > 0). Default: the secant
+    /// dissipation ½(P₀ΔU − U₀ΔP) of the last converged displacement increment (at least 1e-3 of
+    /// the external work so far).
+    #[serde(default)]
+    pub dissipation_step: Option<f64>,
     /// Stall acceptance (-): when every Newton phase (consistent, secant, consistent, secant)
     /// fails but the best iterate's relative residual is at most this, the attempt is accepted
     /// and counted in `summary.json` (`stalled_attempts`) and the history's `relative_residual`.
@@ -491,6 +513,8 @@ impl Default for SolverConfig {
             stall_tolerance: None,
             viscosity: 0.0,
             relaxation_steps: 0,
+            path_following: PathFollowing::default(),
+            dissipation_step: None,
             max_damage_rounds: default_rounds(),
         }
     }
@@ -865,6 +889,9 @@ impl CaseConfig {
             false,
         )?;
         c.range("solver.viscosity", self.solver.viscosity, 0.0, 1e9, false, false)?;
+        if let Some(t) = self.solver.dissipation_step {
+            c.range("solver.dissipation_step", t, 0.0, 1e9, true, false)?;
+        }
         c.range(
             "output.deformation_scale",
             self.output.deformation_scale,

@@ -1,5 +1,8 @@
 //! The simulation pipeline: schedules, their stages (system sets, ordered once, here), and the
-//! displacement-controlled load stepper with cut-back.
+//! load stepper: displacement control with cut-back, and, with `solver.path_following =
+//! "dissipation"`, dissipation control from the first failed attempt on
+//! ([`crate::systems::solve::DissipationConstraint`]: U is solved for, so that limit points and
+//! snap-backs are followed to the load drop).
 //!
 //! ```text
 //! Increment schedule (one per load level)          NewtonIteration schedule (one per iterate)
@@ -190,6 +193,42 @@ impl Termination {
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct RelaxationSteps(pub usize);
 
+/// Work of the dissipation-controlled stepper (`solver.path_following = "dissipation"`).
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct PathFollowingStats {
+    /// Converged increments under dissipation control.
+    pub dissipation_steps: usize,
+    /// Of those, increments whose first equilibrium was a displacement step, because the
+    /// dissipation predictor found an elastic response.
+    pub displacement_steps_after_switch: usize,
+    /// U at the switch to dissipation control (mm; `None` if it never switched).
+    pub switched_at_mm: Option<f64>,
+    /// The first dissipation step τ₀ (mJ).
+    pub first_step_mj: f64,
+    /// Smallest and largest τ of a converged step (mJ).
+    pub step_range_mj: [f64; 2],
+}
+
+/// The first dissipation step τ₀ (mJ): `solver.dissipation_step`, else the secant dissipation
+/// ½(P₀ΔU − U₀ΔP) of the last converged increment, at least 1e-3 of the external work so far.
+fn first_dissipation_step(world: &World, case: &CaseConfig) -> f64 {
+    if let Some(t) = case.solver.dissipation_step {
+        return t;
+    }
+    let rows = &world.resource::<History>().rows;
+    let n = rows.len();
+    let w = rows.last().map(|r| r.external_work_mj).unwrap_or(0.0);
+    let secant = if n >= 2 {
+        let (a, b) = (&rows[n - 2], &rows[n - 1]);
+        let (u0, u1) = (a.applied_displacement_mm, b.applied_displacement_mm);
+        let (p0, p1) = (a.conjugate_load_n, b.conjugate_load_n);
+        0.5 * (p0 * (u1 - u0) - u0 * (p1 - p0))
+    } else {
+        0.0
+    };
+    secant.max(1e-3 * w).max(1e-12)
+}
+
 /// Set by a Ctrl-C handler; the load stepper stops cleanly at the next increment boundary.
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
@@ -219,6 +258,13 @@ fn attempt_increment(
 /// the step when equilibrium fails (the attempt leaves no trace: trial states are rebuilt from the
 /// committed ones), grows it by 1.5 after easy increments, and stops at U_max, at the load drop,
 /// at the smallest step, or on interruption. `on_increment` sees every committed increment.
+///
+/// Under `path_following = "dissipation"` the first failed attempt switches the stepper to
+/// dissipation control for the rest of the run: each increment dissipates τ (first τ₀ from
+/// [`first_dissipation_step`]), τ is halved on failure and grown by 1.5 after easy increments
+/// (keeping the next |ΔU| under five largest displacement steps), and the run stops when τ falls
+/// below τ₀/64 (then relaxation at fixed U, if configured, is the last resort). From an elastic
+/// state the increment starts with a displacement step instead (see `solve_equilibrium`).
 pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -> Termination {
     let case = world.resource::<Case>().0.clone();
     let du0 = case.load.max_displacement / case.load.increments as f64;
@@ -228,6 +274,9 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
     // Relaxation (solver.relaxation_steps > 0 with viscosity): pseudo-time steps at fixed U.
     let mut relaxing = false;
     let mut relax_steps = 0usize;
+    // Dissipation control (solver.path_following = "dissipation"): τ once switched.
+    let mut tau: Option<f64> = None;
+    let mut tau0 = 0.0;
     loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
             return Termination::Interrupted;
@@ -274,6 +323,9 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             if eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
                 relaxing = false;
                 du = du_min;
+                if let Some(t) = tau.as_mut() {
+                    *t = tau0 / 16.0;
+                }
             }
             if relax_steps > case.solver.relaxation_steps {
                 return Termination::NoConvergence(format!(
@@ -287,6 +339,60 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         if committed >= case.load.max_displacement * (1.0 - 1e-12) {
             return Termination::ReachedMaxDisplacement;
         }
+        if let Some(t) = tau {
+            // One dissipation-controlled increment: Newton finds U with it (or, from an elastic
+            // state, a displacement step of du whose damage rounds keep the constraint).
+            {
+                let mut l = world.resource_mut::<LoadState>();
+                l.applied = committed;
+                l.dissipation_step = Some(t);
+                l.displacement_target = (committed + du).min(case.load.max_displacement);
+                l.pseudo_dt = du / case.load.max_displacement;
+            }
+            let result = attempt_increment(world, &case, &mut on_increment);
+            {
+                let mut l = world.resource_mut::<LoadState>();
+                l.dissipation_step = None;
+                l.pseudo_dt = 0.0;
+            }
+            let fell_back = world.resource::<Equilibrium>().fell_back_to_displacement;
+            match result {
+                Ok(drop) => {
+                    note_dissipation_step(world, t, fell_back);
+                    if drop {
+                        return Termination::LoadDrop;
+                    }
+                    // Grow τ after an easy step, but keep the next |ΔU| near half the cap
+                    // (ten largest displacement steps), where the predictor is trusted.
+                    let eq = world.resource::<Equilibrium>();
+                    let easy = eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1);
+                    let moved = (world.resource::<LoadState>().committed - committed).abs();
+                    let limit = if moved > 0.0 { 5.0 * du_max / moved } else { f64::INFINITY };
+                    tau = Some(t * (if easy { 1.5f64 } else { 1.0 }).min(limit));
+                    if easy {
+                        du = (du * 1.5).min(du_max);
+                    }
+                    relax_steps = 0;
+                }
+                Err(eq) => {
+                    let t = t * 0.5;
+                    tau = Some(t);
+                    du = (du * 0.5).max(du_min);
+                    if t < tau0 / 64.0 * (1.0 - 1e-12) {
+                        if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
+                            relaxing = true;
+                            continue;
+                        }
+                        return Termination::NoConvergence(format!(
+                            "dissipation control at the smallest step τ = {:.3e} mJ: {}",
+                            tau0 / 64.0,
+                            eq.failure.unwrap_or_default()
+                        ));
+                    }
+                }
+            }
+            continue;
+        }
         let target = (committed + du).min(case.load.max_displacement);
         world.resource_mut::<LoadState>().applied = target;
         match attempt_increment(world, &case, &mut on_increment) {
@@ -299,6 +405,16 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 relax_steps = 0;
             }
             Err(eq) => {
+                if tau.is_none() && case.solver.path_following == crate::config::PathFollowing::Dissipation {
+                    // Switch to dissipation control for the rest of the run.
+                    tau0 = first_dissipation_step(world, &case);
+                    tau = Some(tau0);
+                    let mut st = world.resource_mut::<PathFollowingStats>();
+                    st.switched_at_mm = Some(committed);
+                    st.first_step_mj = tau0;
+                    du = (du * 0.5).max(du_min);
+                    continue;
+                }
                 du *= 0.5;
                 if du < du_min * (1.0 - 1e-12) {
                     if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
@@ -310,4 +426,18 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
         }
     }
+}
+
+/// Books a converged dissipation-controlled step of size τ in [`PathFollowingStats`].
+fn note_dissipation_step(world: &mut World, tau: f64, fell_back: bool) {
+    let mut st = world.resource_mut::<PathFollowingStats>();
+    if fell_back {
+        st.displacement_steps_after_switch += 1;
+    }
+    if st.dissipation_steps == 0 {
+        st.step_range_mj = [tau, tau];
+    } else {
+        st.step_range_mj = [st.step_range_mj[0].min(tau), st.step_range_mj[1].max(tau)];
+    }
+    st.dissipation_steps += 1;
 }

@@ -112,6 +112,14 @@ pub struct GlobalSystem {
     pub predictor_rhs: Vec<f64>,
     /// Compute the tangent-predictor term in the next scatter.
     pub predictor: bool,
+    /// Compute the border terms of dissipation control in the next scatter.
+    pub border: bool,
+    /// Border column (reduced): `−K_fp û`, û = the prescribed dofs' factors (filled when `border`).
+    pub border_rhs: Vec<f64>,
+    /// Border corner `ûᵀ K_pp û` (N/mm, filled when `border`).
+    pub border_kuu: f64,
+    /// û over all dofs (the prescribed factors, 0 on free dofs), scratch of the border scatter.
+    pub u_hat: Vec<f64>,
     /// Topology the pattern/slots were built for (`u64::MAX` = never).
     pub built_for: u64,
     /// The solver (symbolic analysis of `pattern`).
@@ -133,6 +141,19 @@ pub struct LoadState {
     pub increment: usize,
     /// Pseudo-time step of a relaxation step at fixed U (0: the increment's ΔU/U_max).
     pub pseudo_dt: f64,
+    /// Load P conjugate to U at the last converged increment (N): P = Σ_d f_d R_d over the
+    /// prescribed dofs d with factors f_d (u_d = f_d U), so that dW = P dU.
+    pub committed_force: f64,
+    /// Path constraint of the current increment: `None` = displacement control (U = `applied`);
+    /// `Some(τ)` = dissipation control (mJ), U is an unknown of Newton (see
+    /// [`crate::systems::solve`]).
+    pub dissipation_step: Option<f64>,
+    /// Σ of the entities' booked dissipation at the last converged increment (mJ; fibre-rupture
+    /// releases excluded).
+    pub committed_dissipation: f64,
+    /// Under dissipation control: U of the displacement step taken instead when the committed
+    /// state responds elastically (mm).
+    pub displacement_target: f64,
 }
 
 /// Outcome of the last equilibrium attempt.
@@ -151,6 +172,13 @@ pub struct Equilibrium {
     /// Forces on the prescribed dofs at the first equilibrium of the increment (before any damage
     /// round), sorted by dof: the work integral uses these.
     pub first_forces: Vec<(usize, f64)>,
+    /// External work of the increment (mJ), summed round by round, under dissipation control
+    /// (U moves in every round); `None` under displacement control.
+    pub round_work: Option<f64>,
+    /// Under dissipation control: the first equilibrium was a displacement step to
+    /// `LoadState.displacement_target`, because the dissipation predictor was not usable (an
+    /// elastic response: P₀ − U₀·K_t ≤ 0, or |ΔU| above the largest displacement step).
+    pub fell_back_to_displacement: bool,
 }
 
 /// Per-stage wall-clock totals (seconds), Rapier-style.
@@ -238,6 +266,9 @@ pub struct Measures {
     /// work integral).
     #[serde(skip)]
     pub prescribed_forces: Vec<(usize, f64)>,
+    /// Load P = Σ_d f_d R_d conjugate to U (N), the force of dissipation control.
+    #[serde(skip)]
+    pub conjugate_load_n: f64,
     /// Intra-ply crack instances.
     pub cracks: usize,
     /// Cut ply elements.

@@ -107,6 +107,8 @@ pub struct Summary {
     pub stalled_attempts: usize,
     /// Relaxation steps at fixed U taken (`solver.relaxation_steps`).
     pub relaxation_steps: usize,
+    /// Dissipation control (`solver.path_following = "dissipation"`): steps, switch point, τ.
+    pub path_following: crate::pipeline::PathFollowingStats,
     /// Dofs at the end (ghost dofs added by augmentation included).
     pub dofs_end: usize,
     /// Crack instances at the end.
@@ -223,6 +225,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         },
         stalled_attempts: world.resource::<crate::systems::solve::StalledIncrements>().0,
         relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,
+        path_following: *world.resource::<crate::pipeline::PathFollowingStats>(),
         dofs_end: world.resource::<Dofs>().map.n_dofs,
         cracks: h.rows.last().map(|r| r.cracks).unwrap_or(0),
         model: report.clone(),

@@ -222,7 +222,28 @@ pub fn scatter_global(
     sys.force.fill(0.0);
     sys.predictor_rhs.fill(0.0);
     let predictor = sys.predictor;
+    let border = sys.border;
+    if border {
+        sys.border_rhs.clear();
+        sys.border_rhs.resize(dofs.map.n_free, 0.0);
+        sys.border_kuu = 0.0;
+        sys.u_hat.clear();
+        sys.u_hat.resize(dofs.map.n_dofs, 0.0);
+        for &(d, f) in &dofs.map.prescribed {
+            sys.u_hat[d] = f;
+        }
+    }
     for (d, s, l) in q.iter() {
+        if border {
+            crate::assembly::scatter_border(
+                &dofs.map,
+                &d.0,
+                &l.k,
+                &sys.u_hat,
+                &mut sys.border_rhs,
+                &mut sys.border_kuu,
+            );
+        }
         let pred = if predictor {
             Some((&dofs.du_prescribed[..], &mut sys.predictor_rhs[..]))
         } else {

@@ -12,10 +12,12 @@ pub fn commit_state(
     mut load: ResMut<LoadState>,
     mut history: ResMut<History>,
     measures: Res<Measures>,
+    sys: Res<crate::resources::GlobalSystem>,
     mut pending: ResMut<crate::systems::damage::PendingDamage>,
     mut plies: Query<&mut PlyIntegration>,
     mut interfaces: Query<&mut InterfacePoints>,
     mut segments: Query<&mut crate::components::SegmentPoints>,
+    energies: Query<&crate::components::EnergyState>,
 ) {
     for mut sp in segments.iter_mut() {
         let sp = &mut *sp;
@@ -33,6 +35,8 @@ pub fn commit_state(
     dofs.u_committed.copy_from_slice(&dofs.u);
     dofs.du_prescribed.fill(0.0);
     load.committed = load.applied;
+    load.committed_force = crate::systems::solve::conjugate_load(dofs, &sys.force);
+    load.committed_dissipation = energies.iter().map(|e| e.dissipated).sum();
     load.increment += 1;
     history.peak_stress = history.peak_stress.max(measures.nominal_stress_mpa);
     history.rows.push(measures.clone());

@@ -86,6 +86,10 @@ pub fn measure_response(
             .unwrap_or(0.0);
         work += 0.5 * (f_old + f_new) * (dofs.u[d] - dofs.u_committed[d]);
     }
+    if let Some(w) = eq.round_work {
+        // Dissipation control: U moved in every damage round; the stepper summed them.
+        work = prev.map(|r| r.external_work_mj).unwrap_or(0.0) + w;
+    }
     let (mut stored, mut plastic, mut ex, mut ey, mut vol) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let nodes = &mesh.mesh.nodes;
     let (mut rupture_energy, mut ruptures) = (0.0, 0usize);
@@ -159,6 +163,7 @@ pub fn measure_response(
         nominal_strain_x: ex / vol.max(1e-300),
         nominal_strain_y: ey / vol.max(1e-300),
         prescribed_forces: forces,
+        conjugate_load_n: crate::systems::solve::conjugate_load(&dofs, &sys.force),
         max_fibre_strain_delaminated,
         ..Default::default()
     };

@@ -24,12 +24,83 @@ pub struct BestIterate {
     pub rel: f64,
     /// Its displacements.
     pub u: Vec<f64>,
+    /// Its applied end displacement U (mm; moves under dissipation control).
+    pub applied: f64,
 }
 
 /// Set by damage systems when they changed the model (rupture, new cracks): triggers another
 /// equilibrium at the same load.
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct DamageChanged(pub bool);
+
+/// Dissipation control of one increment (the dissipation-based arc length of Gutiérrez 2004 and
+/// Verhoosel, Remmers & Gutiérrez 2009, in a secant form with an unloading lever). U becomes an
+/// unknown, tied by
+///
+/// ```text
+///   g(U, P) = ½ (P₀ (U − U₀) − ℓ (P − P₀)) − τ = 0,    ℓ = P₀/k_u
+/// ```
+///
+/// to the load P = Σ_d f_d R_d conjugate to U (`dW = P dU`), from the committed state (U₀, P₀)
+/// whose condensed unloading stiffness is k_u (cohesive points on their secants, plastic points
+/// elastic). If the structure unloads linearly, ½(P₀ΔU − ℓΔP) is the energy the increment dissipates:
+/// zero along the unloading line, positive on any path that departs from it — rising with
+/// hardening, falling past a limit point, or snapping back with U and P both falling. When
+/// unloading is secant (cohesive laws, no plasticity) ℓ = U₀ and this is the secant form
+/// ½(P₀ΔU − U₀ΔP). With shear plasticity, unloading is stiffer than the secant, ℓ < U₀, and the
+/// secant form would count elastic unloading as dissipation. Linearised with the bordered tangent
+///
+/// ```text
+///   [ K_ff            K_fp û              ] [δu_f]     [ r_f ]
+///   [ g_P ûᵀK_pf   g_P ûᵀK_pp û + g_U     ] [δU  ] = − [ g   ],   g_P = −½ℓ, g_U = ½P₀,
+/// ```
+///
+/// solved by bordering with one factorization and two solves: `K_ff a = −r_f`,
+/// `K_ff b = −K_fp û`, `K_t = ûᵀK_pp û + (K_fp û)·b` (the condensed tangent dP/dU), then
+/// `δU = −(g − ½ℓ (K_fp û)·a) / (½(P₀ − ℓ K_t))` and `δu_f = a + δU b`. The denominator is
+/// ½ℓ(k_u − K_t): positive while the tangent is below the unloading stiffness (δU > 0), negative
+/// on a snap-back (δU < 0), zero on an elastic branch — there the step falls back to displacement
+/// control.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DissipationConstraint {
+    /// U at the committed state (mm).
+    pub u0: f64,
+    /// P at the committed state (N).
+    pub p0: f64,
+    /// Unloading lever ℓ = P₀/k_u (mm), in (0, U₀]: k_u is the condensed unloading stiffness of
+    /// the committed state (`unloading_stiffness`), or the estimate P₀²/(2E₀) when that fails.
+    pub lever: f64,
+    /// Dissipation of the increment τ (mJ), > 0.
+    pub tau: f64,
+    /// Largest |δU| of a step (mm): ten times the largest displacement step. A predictor above it
+    /// fails (the stepper halves τ); correctors are clamped to it.
+    pub du_cap: f64,
+}
+
+impl DissipationConstraint {
+    /// The constraint from the committed state (U₀, P₀, E₀): ℓ = 2E₀/P₀, kept in (0, U₀] (ℓ = U₀
+    /// when E₀ or P₀ is not positive).
+    pub fn new(u0: f64, p0: f64, e0: f64, tau: f64, du_cap: f64) -> Self {
+        let l = 2.0 * e0 / p0;
+        let lever = if l.is_finite() && l > 0.0 { l.min(u0) } else { u0 };
+        Self {
+            u0,
+            p0,
+            lever,
+            tau,
+            du_cap,
+        }
+    }
+
+    /// g(U, P) (mJ).
+    pub fn residual(&self, u: f64, p: f64) -> f64 {
+        0.5 * (self.p0 * (u - self.u0) - self.lever * (p - self.p0)) - self.tau
+    }
+}
+
+/// Marker of a Newton failure under dissipation control that asks the stepper for a displacement
+/// step instead (the predictor found an elastic response).
+pub const FALLBACK_TO_DISPLACEMENT: &str = "dissipation predictor unusable (elastic response)";
 
 /// Runs the Newton schedule to convergence, then the damage round; repeats while the damage
 /// round changed anything (bounded by `solver.max_damage_rounds`).
@@ -44,18 +115,80 @@ pub fn solve_equilibrium(world: &mut World) {
         } else {
             ((l.applied - l.committed) / umax).abs()
         };
-        world.resource_mut::<crate::resources::TangentMode>().viscosity = if settings.viscosity > 0.0 && dt > 0.0 {
-            settings.viscosity / dt
-        } else {
-            0.0
-        };
+        // No viscosity under dissipation control: its ζ stiffens the tangent of every point that
+        // has not failed above the secant stiffness, which the constraint reads as a snap-back.
+        let viscous = settings.viscosity > 0.0 && dt > 0.0 && l.dissipation_step.is_none();
+        world.resource_mut::<crate::resources::TangentMode>().viscosity =
+            if viscous { settings.viscosity / dt } else { 0.0 };
     }
     let mut eq = Equilibrium::default();
+    let arc = {
+        let l = world.resource::<crate::resources::LoadState>();
+        let load = &world.resource::<Case>().0.load;
+        let du_cap = 10.0 * load.max_displacement / load.increments as f64 * load.max_increment_factor;
+        let e0 = world
+            .resource::<crate::resources::History>()
+            .rows
+            .last()
+            .map(|r| r.stored_energy_mj)
+            .unwrap_or(0.0);
+        l.dissipation_step
+            .map(|tau| DissipationConstraint::new(l.committed, l.committed_force, e0, tau, du_cap))
+    };
+    // The unloading stiffness of the committed state, exactly: the condensed stiffness with every
+    // cohesive point on its secant and every plastic point elastic (the secant tangent mode at
+    // zero increment).
+    let arc = arc.map(|mut c| {
+        if let Some(ku) = unloading_stiffness(world) {
+            let l = c.p0 / ku;
+            if l.is_finite() && l > 0.0 {
+                c.lever = l.min(c.u0);
+            }
+        }
+        c
+    });
+    // Under dissipation control U moves in every round: the work is summed round by round from
+    // the prescribed dofs' (force, displacement) at the previous equilibrium.
+    let mut prev_prescribed: Vec<(usize, f64, f64)> = Vec::new();
+    if arc.is_some() {
+        let h = world.resource::<crate::resources::History>();
+        let dofs = world.resource::<Dofs>();
+        let last = h.rows.last();
+        prev_prescribed = dofs
+            .map
+            .prescribed
+            .iter()
+            .map(|&(d, _)| {
+                let f = last
+                    .and_then(|r| {
+                        r.prescribed_forces
+                            .binary_search_by_key(&d, |x| x.0)
+                            .ok()
+                            .map(|k| r.prescribed_forces[k].1)
+                    })
+                    .unwrap_or(0.0);
+                (d, f, dofs.u_committed[d])
+            })
+            .collect();
+        eq.round_work = Some(0.0);
+    }
     // (mechanical energy U + D at the last equilibrium, ruptures pending before its damage round)
     let mut before: Option<(f64, usize)> = None;
     for round in 0..settings.max_damage_rounds {
         eq.rounds = round + 1;
-        match newton_with_fallback(world, &settings, round == 0) {
+        let mut result = newton_with_fallback(world, &settings, round == 0, arc);
+        if let Err((iters, msg)) = &result {
+            if msg == FALLBACK_TO_DISPLACEMENT {
+                // The committed state responds elastically (the dissipation predictor is not
+                // usable): the first equilibrium of this increment is a displacement step to the
+                // stepper's target; the damage rounds that follow keep the dissipation constraint.
+                eq.iterations += iters;
+                eq.fell_back_to_displacement = true;
+                prepare_displacement_step(world);
+                result = newton_with_fallback(world, &settings, true, None);
+            }
+        }
+        match result {
             Ok((iters, res)) => {
                 eq.iterations += iters;
                 eq.residual = res;
@@ -67,6 +200,18 @@ pub fn solve_equilibrium(world: &mut World) {
                 return;
             }
         }
+        let mut work_round = 0.0;
+        if arc.is_some() {
+            let dofs = world.resource::<Dofs>();
+            let sys = world.resource::<GlobalSystem>();
+            for p in prev_prescribed.iter_mut() {
+                let (f_new, u_new) = (sys.force[p.0], dofs.u[p.0]);
+                work_round += 0.5 * (p.1 + f_new) * (u_new - p.2);
+                p.1 = f_new;
+                p.2 = u_new;
+            }
+            eq.round_work = eq.round_work.map(|w| w + work_round);
+        }
         if round == 0 {
             // External work is done on the way to the first equilibrium; damage rounds run at
             // fixed prescribed displacements and do no work.
@@ -76,7 +221,7 @@ pub fn solve_equilibrium(world: &mut World) {
         }
         let total = mechanical_energy(world);
         if let Some((e_before, n_before)) = before {
-            book_rupture_release(world, n_before, e_before - total);
+            book_rupture_release(world, n_before, e_before + work_round - total);
         }
         let n_pending = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
         before = Some((total, n_pending));
@@ -88,6 +233,23 @@ pub fn solve_equilibrium(world: &mut World) {
         }
         world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
         if !world.resource::<DamageChanged>().0 {
+            if let Some(c) = arc {
+                // The constraint has a second root on the unloading line when the tangent of
+                // the phase that converged exceeds k_u: refuse a step that unloaded without
+                // cracking and without booked dissipation.
+                let l = *world.resource::<crate::resources::LoadState>();
+                let mut q = world.query::<&crate::components::EnergyState>();
+                let booked = q.iter(world).map(|e| e.dissipated).sum::<f64>() - l.committed_dissipation;
+                if eq.rounds == 1 && l.applied < c.u0 && booked < 0.1 * c.tau {
+                    eq.failure = Some(format!(
+                        "dissipation control: the step unloaded elastically (booked dissipation \
+                         {booked:.3e} mJ for τ = {:.3e} mJ)",
+                        c.tau
+                    ));
+                    world.insert_resource(eq);
+                    return;
+                }
+            }
             eq.converged = true;
             world.insert_resource(eq);
             return;
@@ -98,6 +260,45 @@ pub fn solve_equilibrium(world: &mut World) {
         settings.max_damage_rounds
     ));
     world.insert_resource(eq);
+}
+
+/// The condensed unloading stiffness k_u = dP/dU of the current (committed) state (N/mm): the
+/// tangent in secant mode (cohesive points on their secants, plastic points elastic at zero
+/// increment), condensed on U by one factorization and one solve. None if the solve fails.
+fn unloading_stiffness(world: &mut World) -> Option<f64> {
+    world.resource_mut::<crate::resources::TangentMode>().secant = true;
+    world.resource_mut::<GlobalSystem>().border = true;
+    let _ = evaluate(world);
+    world.resource_mut::<GlobalSystem>().border = false;
+    world.resource_mut::<crate::resources::TangentMode>().secant = false;
+    let border = world.resource::<GlobalSystem>().border_rhs.clone();
+    let kuu = world.resource::<GlobalSystem>().border_kuu;
+    let mut w = border.clone();
+    linear_solve(world, &mut w).ok()?;
+    let ku = kuu - dot(&border, &w);
+    (ku.is_finite() && ku > 0.0).then_some(ku)
+}
+
+/// Turns the current increment into a displacement step to `LoadState.displacement_target`:
+/// sets U and the prescribed increments for the tangent predictor (from the committed state, as
+/// `apply_load` does).
+fn prepare_displacement_step(world: &mut World) {
+    let (target, committed) = {
+        let mut l = world.resource_mut::<crate::resources::LoadState>();
+        l.applied = l.displacement_target;
+        (l.applied, l.committed)
+    };
+    {
+        let mut dofs = world.resource_mut::<Dofs>();
+        let dofs = &mut *dofs;
+        dofs.u.copy_from_slice(&dofs.u_committed);
+        dofs.du_prescribed.fill(0.0);
+        for &(d, f) in &dofs.map.prescribed {
+            dofs.du_prescribed[d] = f * (target - committed);
+        }
+    }
+    // As the rest of a dissipation-controlled increment: no viscosity.
+    world.resource_mut::<crate::resources::TangentMode>().viscosity = 0.0;
 }
 
 type Trials = (
@@ -198,6 +399,107 @@ fn add_free(world: &mut World, step: &[f64], scale: f64) {
     }
 }
 
+/// Adds `scale` times a Newton step: `step` on the free dofs and, under dissipation control, the
+/// load step `du_load` on U (every prescribed dof moves by its factor times it).
+fn add_step(world: &mut World, step: &[f64], du_load: f64, scale: f64) {
+    add_free(world, step, scale);
+    if du_load != 0.0 {
+        let mut dofs = world.resource_mut::<Dofs>();
+        let dofs = &mut *dofs;
+        for &(d, f) in &dofs.map.prescribed {
+            dofs.u[d] += scale * du_load * f;
+        }
+        world.resource_mut::<crate::resources::LoadState>().applied += scale * du_load;
+    }
+}
+
+/// The load P = Σ_d f_d R_d conjugate to U (N), at the last evaluation.
+pub fn conjugate_load(dofs: &Dofs, force: &[f64]) -> f64 {
+    dofs.map.prescribed.iter().map(|&(d, f)| f * force[d]).sum()
+}
+
+/// Which bordered step [`bordered_step`] takes.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum BorderedStep {
+    /// The first step of an increment: refused (with [`FALLBACK_TO_DISPLACEMENT`]) when the
+    /// response is (nearly) elastic, P₀ ≈ U₀·K_t, and failed when |δU| exceeds the cap.
+    Predictor,
+    /// A step at fixed U (δU = 0).
+    FixedU,
+    /// A corrector, |δU| clamped to the cap.
+    Corrector,
+}
+
+/// One bordered step of dissipation control ([`DissipationConstraint`]): on entry `x = −r_f`, on
+/// exit `x = δu_f`; returns δU. A predictor is refused with [`FALLBACK_TO_DISPLACEMENT`] when the
+/// response is elastic (secant and tangent stiffness equal to 0.1 %). The denominator ½(P₀ − U₀K_t) is positive while the response
+/// hardens or softens stably (δU > 0) and negative on a snap-back (K_t above the secant
+/// stiffness: δU < 0, U falls with the load).
+fn bordered_step(world: &mut World, c: &DissipationConstraint, x: &mut [f64], mode: BorderedStep) -> Result<f64, String> {
+    let (p, u) = {
+        let dofs = world.resource::<Dofs>();
+        let sys = world.resource::<GlobalSystem>();
+        (
+            conjugate_load(dofs, &sys.force),
+            world.resource::<crate::resources::LoadState>().applied,
+        )
+    };
+    if mode == BorderedStep::FixedU {
+        linear_solve(world, x)?;
+        return Ok(0.0);
+    }
+    let border = world.resource::<GlobalSystem>().border_rhs.clone();
+    let kuu = world.resource::<GlobalSystem>().border_kuu;
+    let mut w = border.clone();
+    linear_solve(world, x)?;
+    solve_again(world, &mut w)?;
+    let kt = kuu - dot(&border, &w);
+    let den = 0.5 * (c.p0 - c.lever * kt);
+    let g = c.residual(u, p);
+    let mut du = -(g + 0.5 * c.lever * dot(&border, x)) / den;
+    if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+        eprintln!(
+            "  dissipation control ({mode:?}): U {u:.6e} P {p:.6e} g {g:.3e} K_t {kt:.4e} secant {:.4e} unloading {:.4e} dU {du:.3e}",
+            c.p0 / c.u0.max(1e-300),
+            c.p0 / c.lever.max(1e-300)
+        );
+    }
+    // (Nearly) elastic: the unloading and tangent stiffnesses agree to 0.1 %.
+    let elastic = (c.p0 - c.lever * kt).abs() <= 1e-3 * c.p0.abs();
+    if mode == BorderedStep::Predictor && elastic {
+        return Err(FALLBACK_TO_DISPLACEMENT.to_string());
+    }
+    if mode == BorderedStep::Predictor && !(du.abs() <= c.du_cap) {
+        return Err(format!(
+            "dissipation predictor |δU| = {:.3e} mm above the cap {:.3e} mm",
+            du.abs(),
+            c.du_cap
+        ));
+    }
+    if !du.is_finite() {
+        return Err(format!(
+            "dissipation control: the constraint is singular (P0 − U0·K_t = {:.3e} N)",
+            2.0 * den
+        ));
+    }
+    du = du.clamp(-c.du_cap, c.du_cap);
+    for (xi, wi) in x.iter_mut().zip(&w) {
+        *xi += du * wi;
+    }
+    Ok(du)
+}
+
+/// Solves with the factorization of the last [`linear_solve`] (another right-hand side).
+fn solve_again(world: &mut World, b: &mut [f64]) -> Result<(), String> {
+    let mut sys = world.resource_mut::<GlobalSystem>();
+    let sys = &mut *sys;
+    let solver = sys.solver.as_mut().ok_or("no symbolic factorization")?;
+    solver.solve(&sys.values, b).map_err(|e| e.to_string())?;
+    let sol = solver.times.solve;
+    world.resource_mut::<StageTimers>().solve += sol;
+    Ok(())
+}
+
 /// Factorizes the current tangent and solves K x = b.
 fn linear_solve(world: &mut World, b: &mut [f64]) -> Result<(), String> {
     let mut sys = world.resource_mut::<GlobalSystem>();
@@ -223,26 +525,36 @@ fn newton_with_fallback(
     world: &mut World,
     s: &crate::config::SolverConfig,
     predictor: bool,
+    arc: Option<DissipationConstraint>,
 ) -> Result<(usize, f64), (usize, String)> {
     let u0 = world.resource::<Dofs>().u.clone();
+    let applied0 = world.resource::<crate::resources::LoadState>().applied;
     let trials0 = save_trials(world);
     world.insert_resource(BestIterate {
         rel: f64::INFINITY,
         u: Vec::new(),
+        applied: applied0,
     });
-    let (it1, msg) = match newton(world, s, predictor) {
+    let (it1, msg) = match newton(world, s, predictor, arc) {
         Ok(r) => return Ok(r),
         Err(e) => e,
     };
+    if msg == FALLBACK_TO_DISPLACEMENT {
+        world.resource_mut::<Dofs>().u.copy_from_slice(&u0);
+        world.resource_mut::<crate::resources::LoadState>().applied = applied0;
+        restore_trials(world, &trials0);
+        return Err((it1, msg));
+    }
     // Secant phase from the same start, to a relaxed residual (1e-4) or the requested one.
     world.resource_mut::<Dofs>().u.copy_from_slice(&u0);
+    world.resource_mut::<crate::resources::LoadState>().applied = applied0;
     restore_trials(world, &trials0);
     let mut relaxed = s.clone();
     relaxed.max_iterations = 4 * s.max_iterations;
     relaxed.residual_tolerance = s.residual_tolerance.max(1e-4);
     relaxed.energy_tolerance = s.energy_tolerance.max(1e-6);
     world.resource_mut::<crate::resources::TangentMode>().secant = true;
-    let r = newton(world, &relaxed, predictor);
+    let r = newton(world, &relaxed, predictor, arc);
     world.resource_mut::<crate::resources::TangentMode>().secant = false;
     let (it2, rel2) = match r {
         Ok(v) => v,
@@ -258,16 +570,18 @@ fn newton_with_fallback(
     }
     // Close to equilibrium: finish with the consistent tangent, else with the secant.
     let u1 = world.resource::<Dofs>().u.clone();
+    let applied1 = world.resource::<crate::resources::LoadState>().applied;
     let trials1 = save_trials(world);
-    match newton(world, s, false) {
+    match newton(world, s, false, arc) {
         Ok((it3, rel)) => Ok((it1 + it2 + it3, rel)),
         Err((it3, _)) => {
             world.resource_mut::<Dofs>().u.copy_from_slice(&u1);
+            world.resource_mut::<crate::resources::LoadState>().applied = applied1;
             restore_trials(world, &trials1);
             world.resource_mut::<crate::resources::TangentMode>().secant = true;
             let mut full = s.clone();
             full.max_iterations = 4 * s.max_iterations;
-            let r = newton(world, &full, false);
+            let r = newton(world, &full, false, arc);
             world.resource_mut::<crate::resources::TangentMode>().secant = false;
             match r {
                 Ok((it4, rel)) => Ok((it1 + it2 + it3 + it4, rel)),
@@ -290,6 +604,7 @@ fn accept_best(world: &mut World, s: &crate::config::SolverConfig) -> Option<f64
         return None;
     }
     world.resource_mut::<Dofs>().u.copy_from_slice(&best.u);
+    world.resource_mut::<crate::resources::LoadState>().applied = best.applied;
     let (r, fref) = evaluate(world);
     let scale = world.resource::<LastResidual>().1;
     let rel = norm(&r) / fref.max(0.1 * scale).max(1e-12);
@@ -300,15 +615,36 @@ fn accept_best(world: &mut World, s: &crate::config::SolverConfig) -> Option<f64
     Some(rel)
 }
 
-/// Newton–Raphson at fixed load. With `predictor`, the first iteration is the tangent predictor
-/// `K_ff δu_f = −r_f − K_fp Δu_p` at the converged state, after which the prescribed increments are
-/// applied. Converged when ‖r_f‖ ≤ tol_r · max(F_ref, ε) and |δu·r| ≤ tol_e · |δu₀·r₀|.
+/// Newton–Raphson at fixed load, or under a [`DissipationConstraint`] (`arc`: U is an unknown and
+/// every iterate is the bordered step). With `predictor` (displacement control), the first
+/// iteration is the tangent predictor `K_ff δu_f = −r_f − K_fp Δu_p` at the converged state, after
+/// which the prescribed increments are applied. Converged when ‖r_f‖ ≤ tol_r · max(F_ref, ε) and
+/// |δu·r| ≤ tol_e · |δu₀·r₀|; under dissipation control the residual alone decides (every
+/// equilibrium lies on the path; the constraint only picks which one).
 /// Returns (iterations, relative residual) or (iterations, failure message).
 fn newton(
     world: &mut World,
     s: &crate::config::SolverConfig,
     predictor: bool,
+    arc: Option<DissipationConstraint>,
 ) -> Result<(usize, f64), (usize, String)> {
+    world.resource_mut::<GlobalSystem>().border = arc.is_some();
+    let r = newton_iterations(world, s, predictor, arc);
+    world.resource_mut::<GlobalSystem>().border = false;
+    r
+}
+
+/// The iterations of [`newton`] (the border terms are assembled while `arc` is set).
+fn newton_iterations(
+    world: &mut World,
+    s: &crate::config::SolverConfig,
+    predictor: bool,
+    arc: Option<DissipationConstraint>,
+) -> Result<(usize, f64), (usize, String)> {
+    // Under dissipation control the first step of an increment is the bordered predictor, and it
+    // decides whether the constraint is usable.
+    let check_predictor = predictor && arc.is_some();
+    let predictor = predictor && arc.is_none();
     let mut iters = 0;
     let mut energy0 = 0.0f64;
     if predictor {
@@ -333,6 +669,8 @@ fn newton(
     let (mut r, mut fref) = evaluate(world);
     // After the predictor only the residual decides (a linear problem converges in one step).
     let mut last_energy = 0.0;
+    // Iteration at which this phase last improved the best iterate (the stall rule's candidate).
+    let mut best_at: Option<usize> = None;
     loop {
         let rn = norm(&r);
         if !rn.is_finite() {
@@ -344,11 +682,22 @@ fn newton(
         let scale = world.resource::<LastResidual>().1;
         let rel = rn / fref.max(0.1 * scale).max(1e-12);
         world.resource_mut::<LastResidual>().0 = rel;
-        if s.stall_tolerance.is_some_and(|t| rel <= t) && rel < world.resource::<BestIterate>().rel {
+        // Under dissipation control the constraint must hold too (to 1 % of τ): the committed
+        // state is itself an equilibrium, and the increment has to move off it.
+        let constraint_ok = arc.is_none_or(|c| {
+            let dofs = world.resource::<Dofs>();
+            let p = conjugate_load(dofs, &world.resource::<GlobalSystem>().force);
+            let u = world.resource::<crate::resources::LoadState>().applied;
+            c.residual(u, p).abs() <= 1e-2 * c.tau
+        });
+        if constraint_ok && s.stall_tolerance.is_some_and(|t| rel <= t) && rel < world.resource::<BestIterate>().rel {
             let u = world.resource::<Dofs>().u.clone();
+            let applied = world.resource::<crate::resources::LoadState>().applied;
             let mut best = world.resource_mut::<BestIterate>();
             best.rel = rel;
             best.u = u;
+            best.applied = applied;
+            best_at = Some(iters);
         }
         if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
             let mut qi = world.query::<&crate::components::InterfacePoints>();
@@ -391,13 +740,20 @@ fn newton(
             );
         }
         let energy_ok = energy0 == 0.0 || last_energy <= s.energy_tolerance * energy0;
-        if rel <= s.residual_tolerance && energy_ok {
+        if rel <= s.residual_tolerance && energy_ok && constraint_ok {
             let mut lr = world.resource_mut::<LastResidual>();
             lr.1 = lr.1.max(fref);
             return Ok((iters, rel));
         }
         if rel > 1e12 {
             return Err((iters, format!("Newton diverged (relative residual {rel:.3e})")));
+        }
+        // A phase that cycles (points hopping between two branches of a law) without improving
+        // the best iterate for six iterations ends early with the stall rule.
+        if best_at.is_some_and(|b| iters >= b + 6) {
+            if let Some(rel) = accept_best(world, s) {
+                return Ok((iters, rel));
+            }
         }
         if iters >= s.max_iterations {
             return Err((
@@ -409,13 +765,28 @@ fn newton(
             ));
         }
         let mut b: Vec<f64> = r.iter().map(|x| -x).collect();
-        linear_solve(world, &mut b).map_err(|m| (iters, m))?;
+        let mut du_load = 0.0;
+        if let Some(c) = arc {
+            // After an insertion (a later round) the first iterate is taken at fixed U: the new
+            // crack's tangent is still that of its rising branch, and the constraint linearised
+            // there would send U far off.
+            let mode = if check_predictor && iters == 0 {
+                BorderedStep::Predictor
+            } else if !check_predictor && iters == 0 {
+                BorderedStep::FixedU
+            } else {
+                BorderedStep::Corrector
+            };
+            du_load = bordered_step(world, &c, &mut b, mode).map_err(|m| (iters, m))?;
+        } else {
+            linear_solve(world, &mut b).map_err(|m| (iters, m))?;
+        }
         iters += 1;
         let s0 = dot(&b, &r);
-        if energy0 == 0.0 {
+        if energy0 == 0.0 && arc.is_none() {
             energy0 = s0.abs();
         }
-        add_free(world, &b, 1.0);
+        add_step(world, &b, du_load, 1.0);
         let (mut r_new, mut f_new) = evaluate(world);
         let mut alpha = 1.0;
         if s.line_search {
@@ -424,7 +795,7 @@ fn newton(
             let s1 = dot(&b, &r_new);
             if s1.is_finite() && s0 < 0.0 && s1 > 0.8 * s0.abs() {
                 alpha = (s0 / (s0 - s1)).clamp(0.1, 1.0);
-                add_free(world, &b, alpha - 1.0);
+                add_step(world, &b, du_load, alpha - 1.0);
                 let (r2, f2) = evaluate(world);
                 r_new = r2;
                 f_new = f2;
@@ -438,7 +809,7 @@ fn newton(
             let mut best = (norm(&r_new), alpha);
             let mut at = alpha;
             for trial in [0.5 * alpha, 0.25 * alpha] {
-                add_free(world, &b, trial - at);
+                add_step(world, &b, du_load, trial - at);
                 at = trial;
                 let (r2, _) = evaluate(world);
                 let n2 = norm(&r2);
@@ -446,7 +817,7 @@ fn newton(
                     best = (n2, trial);
                 }
             }
-            add_free(world, &b, best.1 - at);
+            add_step(world, &b, du_load, best.1 - at);
             alpha = best.1;
             let (r2, f2) = evaluate(world);
             r_new = r2;
