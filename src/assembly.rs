@@ -201,7 +201,9 @@ mod tests {
         // dofs 0, 3 prescribed with factors 1 and 0.5; 1, 2 free.
         let map = DofMap::new(4, &[(0, 1.0), (3, 0.5)]);
         let dofs = [0usize, 1, 2, 3];
-        let k: Vec<f64> = (0..16).map(|i| (i as f64 * 0.37).sin() + if i % 5 == 0 { 4.0 } else { 0.0 }).collect();
+        let k: Vec<f64> = (0..16)
+            .map(|i| (i as f64 * 0.37).sin() + if i % 5 == 0 { 4.0 } else { 0.0 })
+            .collect();
         let u_hat = [1.0, 0.0, 0.0, 0.5];
         let mut rhs = vec![0.0; map.n_free];
         let mut kuu = 0.0;

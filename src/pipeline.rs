@@ -367,7 +367,11 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                     let eq = world.resource::<Equilibrium>();
                     let easy = eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1);
                     let moved = (world.resource::<LoadState>().committed - committed).abs();
-                    let limit = if moved > 0.0 { 5.0 * du_max / moved } else { f64::INFINITY };
+                    let limit = if moved > 0.0 {
+                        5.0 * du_max / moved
+                    } else {
+                        f64::INFINITY
+                    };
                     tau = Some(t * (if easy { 1.5f64 } else { 1.0 }).min(limit));
                     if easy {
                         du = (du * 1.5).min(du_max);

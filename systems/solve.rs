@@ -236,11 +236,23 @@ pub fn solve_equilibrium(world: &mut World) {
             if let Some(c) = arc {
                 // The constraint has a second root on the unloading line when the tangent of
                 // the phase that converged exceeds k_u: refuse a step that unloaded without
-                // cracking and without booked dissipation.
+                // booked dissipation, when it inserted no crack.
+                // Fibre ruptures count with their booked release (after the first rupture of the
+                // DNT the constraint found that root: measured, the specimen unloaded to 10 MPa).
                 let l = *world.resource::<crate::resources::LoadState>();
                 let mut q = world.query::<&crate::components::EnergyState>();
-                let booked = q.iter(world).map(|e| e.dissipated).sum::<f64>() - l.committed_dissipation;
-                if eq.rounds == 1 && l.applied < c.u0 && booked < 0.1 * c.tau {
+                let mut booked = q.iter(world).map(|e| e.dissipated).sum::<f64>() - l.committed_dissipation;
+                let ruptured = world
+                    .resource::<crate::systems::damage::PendingDamage>()
+                    .ruptured
+                    .clone();
+                for e in &ruptured {
+                    booked += world
+                        .get::<crate::components::FibreRupture>(*e)
+                        .map(|f| f.dissipated_mj)
+                        .unwrap_or(0.0);
+                }
+                if (eq.rounds == 1 || !ruptured.is_empty()) && l.applied < c.u0 && booked < 0.1 * c.tau {
                     eq.failure = Some(format!(
                         "dissipation control: the step unloaded elastically (booked dissipation \
                          {booked:.3e} mJ for τ = {:.3e} mJ)",
@@ -435,7 +447,12 @@ enum BorderedStep {
 /// response is elastic (secant and tangent stiffness equal to 0.1 %). The denominator ½(P₀ − U₀K_t) is positive while the response
 /// hardens or softens stably (δU > 0) and negative on a snap-back (K_t above the secant
 /// stiffness: δU < 0, U falls with the load).
-fn bordered_step(world: &mut World, c: &DissipationConstraint, x: &mut [f64], mode: BorderedStep) -> Result<f64, String> {
+fn bordered_step(
+    world: &mut World,
+    c: &DissipationConstraint,
+    x: &mut [f64],
+    mode: BorderedStep,
+) -> Result<f64, String> {
     let (p, u) = {
         let dofs = world.resource::<Dofs>();
         let sys = world.resource::<GlobalSystem>();

@@ -63,12 +63,7 @@ fn check(c: &CaseConfig) {
     let d1 = SN / k;
     let d3 = 2.0 * GIC / SN;
     let pf = o.summary.path_following;
-    println!(
-        "{:?}: {} rows, path following {:?}",
-        o.termination,
-        rows.len(),
-        pf
-    );
+    println!("{:?}: {} rows, path following {:?}", o.termination, rows.len(), pf);
     assert!(matches!(o.termination, Termination::LoadDrop), "{:?}", o.termination);
     assert!(pf.switched_at_mm.is_some() && pf.dissipation_steps > 0);
     let ipk = (0..rows.len()).fold(0, |b, i| {
@@ -79,7 +74,11 @@ fn check(c: &CaseConfig) {
         }
     });
     let u_peak = rows[ipk].applied_displacement_mm;
-    assert!((rows[ipk].nominal_stress_mpa / SN - 1.0).abs() <= 0.02, "peak {}", rows[ipk].nominal_stress_mpa);
+    assert!(
+        (rows[ipk].nominal_stress_mpa / SN - 1.0).abs() <= 0.02,
+        "peak {}",
+        rows[ipk].nominal_stress_mpa
+    );
     let mut falls = 0;
     let mut worst = 0.0f64;
     let mut worst_balance = rows[..=ipk].iter().map(|r| r.energy_balance_error).fold(0.0, f64::max);
@@ -106,8 +105,14 @@ fn check(c: &CaseConfig) {
         );
         worst = worst.max(err);
     }
-    assert!(falls >= 3, "U fell on only {falls} increments: the snap-back was not followed");
-    assert!(worst <= 1e-3, "largest distance from the analytic path {worst:.3e} of U_peak");
+    assert!(
+        falls >= 3,
+        "U fell on only {falls} increments: the snap-back was not followed"
+    );
+    assert!(
+        worst <= 1e-3,
+        "largest distance from the analytic path {worst:.3e} of U_peak"
+    );
     let last = rows.last().unwrap();
     let target = GIC * width * t;
     // The crack's dissipation at the last state (traction σ on the softening branch, unloading
