@@ -285,12 +285,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             // Hold U and advance pseudo-time by ΔU_min/U_max: the viscous regularisation lets an
             // unstable crack advance gradually, and the load drops at fixed displacement.
             let committed = world.resource::<LoadState>().committed;
-            let f_before = world
-                .resource::<History>()
-                .rows
-                .last()
-                .map(|r| r.reaction_force_n)
-                .unwrap_or(0.0);
+            let f_before = last_reaction_force(world);
             {
                 let mut l = world.resource_mut::<LoadState>();
                 l.applied = committed;
@@ -313,12 +308,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
             relax_steps += 1;
             let eq = world.resource::<Equilibrium>().clone();
-            let f_after = world
-                .resource::<History>()
-                .rows
-                .last()
-                .map(|r| r.reaction_force_n)
-                .unwrap_or(0.0);
+            let f_after = last_reaction_force(world);
             // Quiet (no insertion round, load steady to 0.1 %): resume loading at the smallest step.
             if eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
                 relaxing = false;
@@ -364,8 +354,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                     }
                     // Grow τ after an easy step, but keep the next |ΔU| near half the cap
                     // (ten largest displacement steps), where the predictor is trusted.
-                    let eq = world.resource::<Equilibrium>();
-                    let easy = eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1);
+                    let easy = easy_increment(world, &case);
                     let moved = (world.resource::<LoadState>().committed - committed).abs();
                     let limit = if moved > 0.0 {
                         5.0 * du_max / moved
@@ -402,8 +391,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         match attempt_increment(world, &case, &mut on_increment) {
             Ok(true) => return Termination::LoadDrop,
             Ok(false) => {
-                let eq = world.resource::<Equilibrium>();
-                if eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1) {
+                if easy_increment(world, &case) {
                     du = (du * 1.5).min(du_max);
                 }
                 relax_steps = 0;
@@ -430,6 +418,22 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
         }
     }
+}
+
+/// Reaction force of the last committed increment (N; 0 before the first).
+fn last_reaction_force(world: &World) -> f64 {
+    world
+        .resource::<History>()
+        .rows
+        .last()
+        .map(|r| r.reaction_force_n)
+        .unwrap_or(0.0)
+}
+
+/// An easy increment: at most `solver.easy_iterations` Newton iterations per damage round.
+fn easy_increment(world: &World, case: &CaseConfig) -> bool {
+    let eq = world.resource::<Equilibrium>();
+    eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1)
 }
 
 /// Books a converged dissipation-controlled step of size τ in [`PathFollowingStats`].

@@ -280,6 +280,16 @@ pub struct Measures {
     pub max_fibre_strain_delaminated: f64,
 }
 
+impl Measures {
+    /// The internal force on prescribed dof `d` at this state (N; 0 if `d` is not prescribed).
+    pub fn prescribed_force(&self, d: usize) -> f64 {
+        self.prescribed_forces
+            .binary_search_by_key(&d, |x| x.0)
+            .map(|k| self.prescribed_forces[k].1)
+            .unwrap_or(0.0)
+    }
+}
+
 /// The run's accumulated results.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct History {

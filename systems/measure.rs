@@ -71,24 +71,18 @@ pub fn measure_response(
     let prev = history.rows.last();
     let forces: Vec<(usize, f64)> = dofs.map.prescribed.iter().map(|&(d, _)| (d, sys.force[d])).collect();
     let mut work = prev.map(|r| r.external_work_mj).unwrap_or(0.0);
-    for &(d, f_new) in if eq.first_forces.is_empty() {
-        &forces
-    } else {
-        &eq.first_forces
-    } {
-        let f_old = prev
-            .and_then(|r| {
-                r.prescribed_forces
-                    .binary_search_by_key(&d, |x| x.0)
-                    .ok()
-                    .map(|k| r.prescribed_forces[k].1)
-            })
-            .unwrap_or(0.0);
-        work += 0.5 * (f_old + f_new) * (dofs.u[d] - dofs.u_committed[d]);
-    }
     if let Some(w) = eq.round_work {
-        // Dissipation control: U moved in every damage round; the stepper summed them.
-        work = prev.map(|r| r.external_work_mj).unwrap_or(0.0) + w;
+        // Dissipation control: U moved in every damage round; `solve_equilibrium` summed them.
+        work += w;
+    } else {
+        for &(d, f_new) in if eq.first_forces.is_empty() {
+            &forces
+        } else {
+            &eq.first_forces
+        } {
+            let f_old = prev.map(|r| r.prescribed_force(d)).unwrap_or(0.0);
+            work += 0.5 * (f_old + f_new) * (dofs.u[d] - dofs.u_committed[d]);
+        }
     }
     let (mut stored, mut plastic, mut ex, mut ey, mut vol) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let nodes = &mesh.mesh.nodes;

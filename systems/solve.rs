@@ -159,14 +159,7 @@ pub fn solve_equilibrium(world: &mut World) {
             .prescribed
             .iter()
             .map(|&(d, _)| {
-                let f = last
-                    .and_then(|r| {
-                        r.prescribed_forces
-                            .binary_search_by_key(&d, |x| x.0)
-                            .ok()
-                            .map(|k| r.prescribed_forces[k].1)
-                    })
-                    .unwrap_or(0.0);
+                let f = last.map(|r| r.prescribed_force(d)).unwrap_or(0.0);
                 (d, f, dofs.u_committed[d])
             })
             .collect();
@@ -283,11 +276,8 @@ fn unloading_stiffness(world: &mut World) -> Option<f64> {
     let _ = evaluate(world);
     world.resource_mut::<GlobalSystem>().border = false;
     world.resource_mut::<crate::resources::TangentMode>().secant = false;
-    let border = world.resource::<GlobalSystem>().border_rhs.clone();
-    let kuu = world.resource::<GlobalSystem>().border_kuu;
-    let mut w = border.clone();
-    linear_solve(world, &mut w).ok()?;
-    let ku = kuu - dot(&border, &w);
+    factorize_tangent(world).ok()?;
+    let (_, ku) = condensed_tangent(world).ok()?;
     (ku.is_finite() && ku > 0.0).then_some(ku)
 }
 
@@ -453,27 +443,16 @@ fn bordered_step(
     x: &mut [f64],
     mode: BorderedStep,
 ) -> Result<f64, String> {
-    let (p, u) = {
-        let dofs = world.resource::<Dofs>();
-        let sys = world.resource::<GlobalSystem>();
-        (
-            conjugate_load(dofs, &sys.force),
-            world.resource::<crate::resources::LoadState>().applied,
-        )
-    };
+    let (u, p) = load_point(world);
+    linear_solve(world, x)?;
     if mode == BorderedStep::FixedU {
-        linear_solve(world, x)?;
         return Ok(0.0);
     }
-    let border = world.resource::<GlobalSystem>().border_rhs.clone();
-    let kuu = world.resource::<GlobalSystem>().border_kuu;
-    let mut w = border.clone();
-    linear_solve(world, x)?;
-    solve_again(world, &mut w)?;
-    let kt = kuu - dot(&border, &w);
+    let (w, kt) = condensed_tangent(world)?;
+    let border_x = dot(&world.resource::<GlobalSystem>().border_rhs, x);
     let den = 0.5 * (c.p0 - c.lever * kt);
     let g = c.residual(u, p);
-    let mut du = -(g + 0.5 * c.lever * dot(&border, x)) / den;
+    let mut du = -(g + 0.5 * c.lever * border_x) / den;
     if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
         eprintln!(
             "  dissipation control ({mode:?}): U {u:.6e} P {p:.6e} g {g:.3e} K_t {kt:.4e} secant {:.4e} unloading {:.4e} dU {du:.3e}",
@@ -519,17 +498,36 @@ fn solve_again(world: &mut World, b: &mut [f64]) -> Result<(), String> {
 
 /// Factorizes the current tangent and solves K x = b.
 fn linear_solve(world: &mut World, b: &mut [f64]) -> Result<(), String> {
+    factorize_tangent(world)?;
+    solve_again(world, b)
+}
+
+/// Numeric factorization of the current tangent (timed, counted).
+fn factorize_tangent(world: &mut World) -> Result<(), String> {
     let mut sys = world.resource_mut::<GlobalSystem>();
     let sys = &mut *sys;
     let solver = sys.solver.as_mut().ok_or("no symbolic factorization")?;
     solver.factorize(&sys.values).map_err(|e| e.to_string())?;
-    solver.solve(&sys.values, b).map_err(|e| e.to_string())?;
-    let (num, sol) = (solver.times.numeric, solver.times.solve);
+    let num = solver.times.numeric;
     sys.counters = solver.counters;
-    let mut t = world.resource_mut::<StageTimers>();
-    t.numeric += num;
-    t.solve += sol;
+    world.resource_mut::<StageTimers>().numeric += num;
     Ok(())
+}
+
+/// The current (U, P): applied end displacement (mm) and conjugate load (N) at the last evaluation.
+fn load_point(world: &World) -> (f64, f64) {
+    let p = conjugate_load(world.resource::<Dofs>(), &world.resource::<GlobalSystem>().force);
+    (world.resource::<crate::resources::LoadState>().applied, p)
+}
+
+/// With the tangent factorized and the border terms assembled: `w = K_ff⁻¹(−K_fp û)` and the
+/// condensed tangent `K_t = ûᵀK_pp û − (−K_fp û)·w` (N/mm), i.e. dP/dU at fixed equilibrium.
+fn condensed_tangent(world: &mut World) -> Result<(Vec<f64>, f64), String> {
+    let mut w = world.resource::<GlobalSystem>().border_rhs.clone();
+    solve_again(world, &mut w)?;
+    let sys = world.resource::<GlobalSystem>();
+    let kt = sys.border_kuu - dot(&sys.border_rhs, &w);
+    Ok((w, kt))
 }
 
 /// Consistent-tangent Newton; if it fails, the same attempt is restarted from the same point with
@@ -702,9 +700,7 @@ fn newton_iterations(
         // Under dissipation control the constraint must hold too (to 1 % of τ): the committed
         // state is itself an equilibrium, and the increment has to move off it.
         let constraint_ok = arc.is_none_or(|c| {
-            let dofs = world.resource::<Dofs>();
-            let p = conjugate_load(dofs, &world.resource::<GlobalSystem>().force);
-            let u = world.resource::<crate::resources::LoadState>().applied;
+            let (u, p) = load_point(world);
             c.residual(u, p).abs() <= 1e-2 * c.tau
         });
         if constraint_ok && s.stall_tolerance.is_some_and(|t| rel <= t) && rel < world.resource::<BestIterate>().rel {
