@@ -475,6 +475,12 @@ pub struct SolverConfig {
     /// the external work so far).
     #[serde(default)]
     pub dissipation_step: Option<f64>,
+    /// Under `path_following = "dissipation"`: the applied displacement U (mm, ≥ 0) from which
+    /// dissipation control runs even if no attempt failed (0 = from the start; from an elastic
+    /// state each increment then begins with a displacement step). Default: none, the switch
+    /// comes at the first failed attempt.
+    #[serde(default)]
+    pub dissipation_from: Option<f64>,
     /// Stall acceptance (-): when every Newton phase (consistent, secant, consistent, secant)
     /// fails but the best iterate's relative residual is at most this, the attempt is accepted
     /// and counted in `summary.json` (`stalled_attempts`) and the history's `relative_residual`.
@@ -515,6 +521,7 @@ impl Default for SolverConfig {
             relaxation_steps: 0,
             path_following: PathFollowing::default(),
             dissipation_step: None,
+            dissipation_from: None,
             max_damage_rounds: default_rounds(),
         }
     }
@@ -891,6 +898,9 @@ impl CaseConfig {
         c.range("solver.viscosity", self.solver.viscosity, 0.0, 1e9, false, false)?;
         if let Some(t) = self.solver.dissipation_step {
             c.range("solver.dissipation_step", t, 0.0, 1e9, true, false)?;
+        }
+        if let Some(u) = self.solver.dissipation_from {
+            c.range("solver.dissipation_from", u, 0.0, 1e9, false, false)?;
         }
         c.range(
             "output.deformation_scale",

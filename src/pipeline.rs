@@ -386,6 +386,18 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
             continue;
         }
+        if tau.is_none()
+            && case.solver.path_following == crate::config::PathFollowing::Dissipation
+            && case
+                .solver
+                .dissipation_from
+                .is_some_and(|u| committed >= u * (1.0 - 1e-12))
+        {
+            // solver.dissipation_from reached: dissipation control from here on.
+            tau0 = switch_to_dissipation(world, &case, committed);
+            tau = Some(tau0);
+            continue;
+        }
         let target = (committed + du).min(case.load.max_displacement);
         world.resource_mut::<LoadState>().applied = target;
         match attempt_increment(world, &case, &mut on_increment) {
@@ -399,11 +411,8 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             Err(eq) => {
                 if tau.is_none() && case.solver.path_following == crate::config::PathFollowing::Dissipation {
                     // Switch to dissipation control for the rest of the run.
-                    tau0 = first_dissipation_step(world, &case);
+                    tau0 = switch_to_dissipation(world, &case, committed);
                     tau = Some(tau0);
-                    let mut st = world.resource_mut::<PathFollowingStats>();
-                    st.switched_at_mm = Some(committed);
-                    st.first_step_mj = tau0;
                     du = (du * 0.5).max(du_min);
                     continue;
                 }
@@ -418,6 +427,16 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
         }
     }
+}
+
+/// Switches the stepper to dissipation control at U = `committed` (mm): books the switch in
+/// [`PathFollowingStats`] and returns τ₀ (mJ) from [`first_dissipation_step`].
+fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -> f64 {
+    let tau0 = first_dissipation_step(world, case);
+    let mut st = world.resource_mut::<PathFollowingStats>();
+    st.switched_at_mm = Some(committed);
+    st.first_step_mj = tau0;
+    tau0
 }
 
 /// Reaction force of the last committed increment (N; 0 before the first).

@@ -167,9 +167,16 @@ pub fn solve_equilibrium(world: &mut World) {
     }
     // (mechanical energy U + D at the last equilibrium, ruptures pending before its damage round)
     let mut before: Option<(f64, usize)> = None;
+    // Set once a damage round ruptured fibres: the rest of the increment is re-equilibrated at
+    // fixed U. A rupture is brittle (it releases a finite energy at once, far more than τ), so
+    // the constraint cannot be met on the failure branch; kept on, it found the unloading root
+    // instead (measured on the DNT: the specimen unloaded elastically to 10 MPa). At fixed U the
+    // rupture cascade runs round by round and the load drops, as under displacement control.
+    let mut hold_u = false;
     for round in 0..settings.max_damage_rounds {
         eq.rounds = round + 1;
-        let mut result = newton_with_fallback(world, &settings, round == 0, arc);
+        let round_arc = if hold_u { None } else { arc };
+        let mut result = newton_with_fallback(world, &settings, round == 0, round_arc);
         if let Err((iters, msg)) = &result {
             if msg == FALLBACK_TO_DISPLACEMENT {
                 // The committed state responds elastically (the dissipation predictor is not
@@ -225,6 +232,9 @@ pub fn solve_equilibrium(world: &mut World) {
             eprintln!("damage round {round}: changed {}", world.resource::<DamageChanged>().0);
         }
         world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
+        if arc.is_some() && world.resource::<crate::systems::damage::PendingDamage>().ruptured.len() > n_pending {
+            hold_u = true;
+        }
         if !world.resource::<DamageChanged>().0 {
             if let Some(c) = arc {
                 // The constraint has a second root on the unloading line when the tangent of
