@@ -5,6 +5,23 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+/// Writes a line to stdout, ignoring a closed pipe (`afem run … | head` must not panic: the
+/// results are already on disk when the report is printed).
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// As [`say!`] without the newline.
+macro_rules! say_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+
 use afem::config::CaseConfig;
 use afem::model::build_world;
 use afem::resources::Measures;
@@ -78,8 +95,8 @@ fn main() -> ExitCode {
             let targets = targets.unwrap_or_else(afem::validate::default_targets);
             match afem::validate::validate_dir(&out, &targets) {
                 Ok(r) => {
-                    print!("{}", afem::validate::markdown(&r));
-                    println!("wrote {}", out.join("validation.md").display());
+                    say_raw!("{}", afem::validate::markdown(&r));
+                    say!("wrote {}", out.join("validation.md").display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
@@ -95,33 +112,36 @@ fn main() -> ExitCode {
             };
             match build_world(&case, 1) {
                 Ok((_, r)) => {
-                    println!(
+                    say!(
                         "case {}: {} nodes, {} quads, {} plies",
                         case.name,
                         r.nodes,
                         r.quads,
                         case.plies.len()
                     );
-                    println!(
+                    say!(
                         "ply elements {}, interface elements {}",
-                        r.ply_elements, r.interface_elements
+                        r.ply_elements,
+                        r.interface_elements
                     );
-                    println!("dofs {} ({} free)", r.dofs, r.free_dofs);
+                    say!("dofs {} ({} free)", r.dofs, r.free_dofs);
                     for (i, k) in r.interface_stiffness.iter().enumerate() {
-                        println!("interface {i}: K = ({:.4e}, {:.4e}) N/mm^3", k[0], k[1]);
+                        say!("interface {i}: K = ({:.4e}, {:.4e}) N/mm^3", k[0], k[1]);
                     }
-                    println!(
+                    say!(
                         "refined-zone element size: {:.4} .. {:.4} mm",
-                        r.refined_size.1, r.refined_size.0
+                        r.refined_size.1,
+                        r.refined_size.0
                     );
                     for (i, z) in r.zone_lengths.iter().enumerate() {
-                        println!(
+                        say!(
                             "ply {i}: cohesive-zone length estimate mode I {:.3} mm, mode II {:.3} mm",
-                            z[0], z[1]
+                            z[0],
+                            z[1]
                         );
                     }
                     for w in &r.warnings {
-                        println!("warning: {w}");
+                        say!("warning: {w}");
                     }
                     ExitCode::SUCCESS
                 }
@@ -189,7 +209,7 @@ fn main() -> ExitCode {
             match result {
                 Ok(o) => {
                     let s = &o.summary;
-                    println!(
+                    say!(
                         "{}: {} increments, peak nominal stress {:.2} MPa, initial modulus {:.1} MPa, {}; wrote {}",
                         s.case,
                         s.increments,
@@ -202,7 +222,7 @@ fn main() -> ExitCode {
                     let targets = afem::validate::default_targets();
                     if matches!(case.geometry, afem::config::GeometryConfig::Dnt { .. }) && targets.exists() {
                         match afem::validate::validate_dir(&out_dir, &targets) {
-                            Ok(r) => print!("{}", afem::validate::markdown(&r)),
+                            Ok(r) => say_raw!("{}", afem::validate::markdown(&r)),
                             Err(e) => eprintln!("afem: validation report: {e}"),
                         }
                     }
