@@ -85,23 +85,82 @@ pub struct CsvSink {
     pub path: PathBuf,
 }
 
+/// Creates the file at `path`, writing `header` as its first line if given.
+fn create_line_file(path: &Path, header: Option<&str>) -> std::io::Result<std::fs::File> {
+    let mut file = std::fs::File::create(path)?;
+    if let Some(h) = header {
+        writeln!(file, "{h}")?;
+        file.flush()?;
+    }
+    Ok(file)
+}
+
+/// Appends `line` to an open file and flushes it to the OS (nothing if the file is closed).
+fn append_line(file: &mut Option<std::fs::File>, line: &str) -> std::io::Result<()> {
+    if let Some(f) = file.as_mut() {
+        writeln!(f, "{line}")?;
+        f.flush()?;
+    }
+    Ok(())
+}
+
 impl CsvSink {
     /// Creates `dir/history.csv` and writes the header.
     pub fn create(dir: &Path) -> std::io::Result<Self> {
         let path = dir.join("history.csv");
-        let mut file = std::fs::File::create(&path)?;
-        writeln!(file, "{}", HISTORY_COLUMNS.join(","))?;
-        file.flush()?;
+        let file = create_line_file(&path, Some(&HISTORY_COLUMNS.join(",")))?;
         Ok(Self { file: Some(file), path })
     }
 
     /// Appends one row and flushes it to the OS.
     pub fn write_row(&mut self, row: &str) -> std::io::Result<()> {
-        if let Some(f) = self.file.as_mut() {
-            writeln!(f, "{row}")?;
-            f.flush()?;
+        append_line(&mut self.file, row)
+    }
+}
+
+/// The columns of `attempts.csv`, in order.
+pub const ATTEMPT_COLUMNS: [&str; 11] = [
+    "increment",
+    "control",
+    "committed_displacement_mm",
+    "target_displacement_mm",
+    "dissipation_step_mj",
+    "converged",
+    "applied_displacement_mm",
+    "damage_rounds",
+    "newton_iterations",
+    "fibre_ruptures_pending",
+    "failure",
+];
+
+/// `attempts.csv`: one flushed row per attempt of the load stepper, converged or rolled back
+/// (columns [`ATTEMPT_COLUMNS`]): how the step was controlled ("displacement", "dissipation",
+/// "relaxation"), U before it, its target (empty for a dissipation step, whose U is solved
+/// for), the U it reached, the fibre ruptures it rolled back (0 for a converged attempt, whose
+/// ruptures are in `history.csv`), and the failure message of a rejected attempt (double-quoted). `increment` is the number the increment gets (or would have got) in
+/// `history.csv`. For diagnosing where and why the stepper cut back.
+#[derive(Resource, Default)]
+pub struct AttemptSink {
+    /// Open file.
+    pub file: Option<std::fs::File>,
+    /// Path.
+    pub path: PathBuf,
+}
+
+impl AttemptSink {
+    /// Creates `dir/attempts.csv` and writes the header.
+    pub fn create(dir: &Path) -> std::io::Result<Self> {
+        let path = dir.join("attempts.csv");
+        let file = create_line_file(&path, Some(&ATTEMPT_COLUMNS.join(",")))?;
+        Ok(Self { file: Some(file), path })
+    }
+
+    /// Appends one row and flushes it; on an error the file is closed and the run goes on.
+    pub fn write_row(&mut self, row: &str) {
+        if let Err(e) = append_line(&mut self.file, row) {
+            eprintln!("afem: cannot write {}: {e}", self.path.display());
+            self.file = None;
         }
-        Ok(())
     }
 }
 
@@ -124,16 +183,12 @@ impl PatternSink {
     /// Creates `dir/patterns.jsonl`.
     pub fn create(dir: &Path) -> std::io::Result<Self> {
         let path = dir.join("patterns.jsonl");
-        let file = std::fs::File::create(&path)?;
+        let file = create_line_file(&path, None)?;
         Ok(Self { file: Some(file), path })
     }
 
     /// Appends one line and flushes it.
     pub fn write_line(&mut self, line: &str) -> std::io::Result<()> {
-        if let Some(f) = self.file.as_mut() {
-            writeln!(f, "{line}")?;
-            f.flush()?;
-        }
-        Ok(())
+        append_line(&mut self.file, line)
     }
 }

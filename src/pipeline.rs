@@ -237,11 +237,17 @@ pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// below the stop fraction of the peak). Not converged: rolls the attempt back and returns Err.
 fn attempt_increment(
     world: &mut World,
+    control: &str,
     case: &crate::config::CaseConfig,
     on_increment: &mut impl FnMut(&World),
 ) -> Result<bool, Equilibrium> {
+    let before = (
+        world.resource::<History>().rows.len() + 1,
+        world.resource::<LoadState>().committed,
+    );
     world.run_schedule(Increment);
     let eq = world.resource::<Equilibrium>().clone();
+    log_attempt(world, control, before, &eq);
     if !eq.converged {
         systems::damage::rollback_pending_damage(world);
         systems::crack::rollback_augmentation(world);
@@ -291,7 +297,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 l.applied = committed;
                 l.pseudo_dt = du_min / case.load.max_displacement;
             }
-            let result = attempt_increment(world, &case, &mut on_increment);
+            let result = attempt_increment(world, "relaxation", &case, &mut on_increment);
             world.resource_mut::<LoadState>().pseudo_dt = 0.0;
             if result.is_ok() {
                 world.resource_mut::<RelaxationSteps>().0 += 1;
@@ -339,7 +345,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 l.displacement_target = (committed + du).min(case.load.max_displacement);
                 l.pseudo_dt = du / case.load.max_displacement;
             }
-            let result = attempt_increment(world, &case, &mut on_increment);
+            let result = attempt_increment(world, "dissipation", &case, &mut on_increment);
             {
                 let mut l = world.resource_mut::<LoadState>();
                 l.dissipation_step = None;
@@ -400,7 +406,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         }
         let target = (committed + du).min(case.load.max_displacement);
         world.resource_mut::<LoadState>().applied = target;
-        match attempt_increment(world, &case, &mut on_increment) {
+        match attempt_increment(world, "displacement", &case, &mut on_increment) {
             Ok(true) => return Termination::LoadDrop,
             Ok(false) => {
                 if easy_increment(world, &case) {
@@ -437,6 +443,33 @@ fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -
     st.switched_at_mm = Some(committed);
     st.first_step_mj = tau0;
     tau0
+}
+
+/// Appends the attempt just run to `attempts.csv` (when the output folder is open): `increment`
+/// is the number it gets in the history if accepted, `committed` U before it (mm).
+fn log_attempt(world: &mut World, control: &str, (increment, committed): (usize, f64), eq: &Equilibrium) {
+    if world
+        .get_resource::<crate::output::AttemptSink>()
+        .is_none_or(|s| s.file.is_none())
+    {
+        return;
+    }
+    let l = *world.resource::<LoadState>();
+    let ruptures = world.resource::<systems::damage::PendingDamage>().ruptured.len();
+    let target = if control == "dissipation" && !eq.fell_back_to_displacement {
+        String::new()
+    } else if control == "dissipation" {
+        format!("{:e}", l.displacement_target)
+    } else {
+        format!("{:e}", l.applied)
+    };
+    let tau = l.dissipation_step.map(|t| format!("{t:e}")).unwrap_or_default();
+    let failure = eq.failure.as_deref().unwrap_or("").replace('"', "'");
+    let row = format!(
+        "{increment},{control},{:e},{target},{tau},{},{:e},{},{},{ruptures},\"{failure}\"",
+        committed, eq.converged, l.applied, eq.rounds, eq.iterations
+    );
+    world.resource_mut::<crate::output::AttemptSink>().write_row(&row);
 }
 
 /// Reaction force of the last committed increment (N; 0 before the first).

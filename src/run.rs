@@ -259,6 +259,8 @@ pub fn run_case_with(
         world.insert_resource(csv);
         let patterns = crate::output::PatternSink::create(dir).map_err(|e| out_err(&dir.join("patterns.jsonl"), e))?;
         world.insert_resource(patterns);
+        let attempts = crate::output::AttemptSink::create(dir).map_err(|e| out_err(&dir.join("attempts.csv"), e))?;
+        world.insert_resource(attempts);
         #[cfg(feature = "rerun")]
         if opts.rerun && case.output.rerun {
             let path = dir.join(format!("{}.rrd", case.name));

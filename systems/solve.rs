@@ -195,7 +195,14 @@ pub fn solve_equilibrium(world: &mut World) {
             }
             Err((iters, msg)) => {
                 eq.iterations += iters;
-                eq.failure = Some(msg);
+                let ruptures = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
+                eq.failure = Some(if round == 0 {
+                    msg
+                } else if hold_u {
+                    format!("damage round {round}, at fixed U after {ruptures} fibre ruptures: {msg}")
+                } else {
+                    format!("damage round {round}: {msg}")
+                });
                 world.insert_resource(eq);
                 return;
             }

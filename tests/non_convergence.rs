@@ -17,7 +17,9 @@
 //! `history.csv` rows; `history.csv` has the header `afem::output::HISTORY_COLUMNS`, every row has all
 //! columns and parses, increments run 1, 2, …, n, U increases, the last U is short of U_max; every value equals, bit for bit (the CSV writes shortest round-trip floats),
 //! the history of the same case run in-process through `afem::run::run_case`, which must report
-//! `Termination::NoConvergence` after the same n increments.
+//! `Termination::NoConvergence` after the same n increments. `attempts.csv` lists every attempt:
+//! its converged rows are the history's increments (same U, bit for bit), its last row is the
+//! rejected attempt that stopped the run, with the Newton limit as its failure.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -169,6 +171,47 @@ fn stops_with_exit_code_3_and_keeps_a_complete_history() {
         rows.last().unwrap()[ci] as usize,
         increments,
         "the last row is the last converged increment"
+    );
+
+    // attempts.csv: every attempt of the stepper; the converged ones are the history rows (same
+    // number, same U, bit for bit), the rejected ones carry their failure, and the last attempt is
+    // the rejected one that stopped the run.
+    let att = std::fs::read_to_string(out.join("attempts.csv")).expect("attempts.csv written");
+    let mut lines = att.lines();
+    let aheader: Vec<&str> = lines.next().expect("header").split(',').collect();
+    assert_eq!(aheader, afem::output::ATTEMPT_COLUMNS.to_vec(), "attempts.csv header");
+    let attempts: Vec<Vec<&str>> = lines.map(|l| l.splitn(aheader.len(), ',').collect()).collect();
+    let acol = |name: &str| aheader.iter().position(|h| *h == name).expect(name);
+    let (ai, ac, au, af, actl) = (
+        acol("increment"),
+        acol("converged"),
+        acol("applied_displacement_mm"),
+        acol("failure"),
+        acol("control"),
+    );
+    let converged: Vec<&Vec<&str>> = attempts.iter().filter(|a| a[ac] == "true").collect();
+    assert_eq!(converged.len(), rows.len(), "converged attempts = history rows");
+    for (a, r) in converged.iter().zip(&rows) {
+        assert_eq!(
+            a[ai].parse::<f64>().unwrap(),
+            r[ci],
+            "attempt numbered as its increment"
+        );
+        assert_eq!(
+            a[au].parse::<f64>().unwrap().to_bits(),
+            r[cu].to_bits(),
+            "same U as history.csv"
+        );
+        assert_eq!(a[af], "\"\"", "a converged attempt has no failure");
+        assert_eq!(a[actl], "displacement");
+    }
+    let last = attempts.last().expect("attempts");
+    assert_eq!(last[ac], "false", "the run stopped on a rejected attempt");
+    assert_eq!(last[ai].parse::<usize>().unwrap(), increments + 1);
+    assert!(
+        last[af].contains("did not converge in 1 iterations"),
+        "the rejected attempt names the Newton limit: {}",
+        last[af]
     );
 
     // The same case in-process: same stop, same numbers.
