@@ -163,6 +163,18 @@ pub enum Termination {
     NoConvergence(String),
     /// Interrupted by the user (Ctrl-C).
     Interrupted,
+    /// Ultimate failure by an unstable fibre-rupture cascade: at the smallest step, the attempt
+    /// that reaches the rupture strain cannot be re-equilibrated at fixed U once fibres rupture
+    /// (DESIGN.md 3.5: the cascade across the ligament is the ultimate failure). The last
+    /// converged increment is the peak; the load drop after it is not computed.
+    UnstableRupture {
+        /// U of the last converged increment (mm).
+        at_mm: f64,
+        /// Fibre ruptures of the failed attempt.
+        ruptures: usize,
+        /// The failure message of that attempt.
+        detail: String,
+    },
 }
 
 impl Termination {
@@ -180,12 +192,25 @@ impl Termination {
                 format!("stopped early: no convergence at the smallest increment ({m})")
             }
             Self::Interrupted => "stopped early: interrupted".to_string(),
+            Self::UnstableRupture {
+                at_mm,
+                ruptures,
+                detail,
+            } => format!(
+                "ultimate failure (unstable fibre rupture): from U = {at_mm} mm, the smallest step that \
+                 reaches the rupture strain ruptures {ruptures} elements and finds no equilibrium at \
+                 fixed U (the damage keeps spreading); the load drop after the peak is not computed \
+                 ({detail})"
+            ),
         }
     }
 
-    /// True when the run ended as planned.
+    /// True when the run ended as planned (U_max, the load drop, or an unstable rupture).
     pub fn is_success(&self) -> bool {
-        matches!(self, Self::ReachedMaxDisplacement | Self::LoadDrop)
+        matches!(
+            self,
+            Self::ReachedMaxDisplacement | Self::LoadDrop | Self::UnstableRupture { .. }
+        )
     }
 }
 
@@ -249,8 +274,7 @@ fn attempt_increment(
     let eq = world.resource::<Equilibrium>().clone();
     log_attempt(world, control, before, &eq);
     if !eq.converged {
-        systems::damage::rollback_pending_damage(world);
-        systems::crack::rollback_augmentation(world);
+        rollback_attempt(world);
         return Err(eq);
     }
     systems::crack::clear_augmentation_undo(world);
@@ -304,6 +328,9 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
             match result {
                 Err(eq) => {
+                    if eq.ruptures_at_failure > 0 {
+                        return unstable_rupture(world, &eq);
+                    }
                     return Termination::NoConvergence(format!(
                         "relaxation step at fixed U failed: {}",
                         eq.failure.unwrap_or_default()
@@ -378,6 +405,11 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                     tau = Some(t);
                     du = (du * 0.5).max(du_min);
                     if t < tau0 / 64.0 * (1.0 - 1e-12) {
+                        if eq.ruptures_at_failure > 0 {
+                            // Relaxation does not help here: at rest it loads nothing further,
+                            // and the next step ruptures again.
+                            return unstable_rupture(world, &eq);
+                        }
                         if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
                             relaxing = true;
                             continue;
@@ -424,6 +456,9 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 }
                 du *= 0.5;
                 if du < du_min * (1.0 - 1e-12) {
+                    if eq.ruptures_at_failure > 0 {
+                        return unstable_rupture(world, &eq);
+                    }
                     if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
                         relaxing = true;
                         continue;
@@ -443,6 +478,27 @@ fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -
     st.switched_at_mm = Some(committed);
     st.first_step_mj = tau0;
     tau0
+}
+
+/// The end of a run whose smallest step fails in a fibre-rupture cascade.
+fn unstable_rupture(world: &World, eq: &Equilibrium) -> Termination {
+    Termination::UnstableRupture {
+        at_mm: world.resource::<LoadState>().committed,
+        ruptures: eq.ruptures_at_failure,
+        detail: eq.failure.clone().unwrap_or_default(),
+    }
+}
+
+/// Undoes a rejected attempt: its crack insertions and its fibre ruptures.
+///
+/// Augmentation is undone first: it reinserts the integration states saved when an element was
+/// cut, and those carry the rupture flags of ruptures earlier in the attempt; the rupture rollback
+/// then clears the flags on whatever state is in place. (In the other order an element ruptured
+/// and then cut in one rejected attempt stayed ruptured in the committed state: measured on the
+/// DNT at le = 0.4 mm, a residual of 0.17–0.32 of the reaction at the start of the next attempt.)
+pub fn rollback_attempt(world: &mut World) {
+    systems::crack::rollback_augmentation(world);
+    systems::damage::rollback_pending_damage(world);
 }
 
 /// Appends the attempt just run to `attempts.csv` (when the output folder is open): `increment`
@@ -500,4 +556,48 @@ fn note_dissipation_step(world: &mut World, tau: f64, fell_back: bool) {
         st.step_range_mj = [st.step_range_mj[0].min(tau), st.step_range_mj[1].max(tau)];
     }
     st.dissipation_steps += 1;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An element that ruptures and is then cut in the same attempt is intact again after the
+    /// rollback (the saved integration state, taken after the rupture, must not bring the flags
+    /// back). Case: `assets/verification/notched_rupture.toml`.
+    #[test]
+    fn rollback_clears_a_rupture_saved_by_a_later_cut() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/notched_rupture.toml");
+        let case = CaseConfig::load(&path).expect("case loads");
+        let (mut world, _) = crate::model::build_world(&case, 1).expect("world builds");
+        let e = world
+            .query_filtered::<Entity, With<crate::components::PlyIntegration>>()
+            .iter(&world)
+            .next()
+            .expect("a ply element");
+        // A rupture in round k, as check_fibre_rupture records it ...
+        for c in world
+            .get_mut::<crate::components::PlyIntegration>(e)
+            .unwrap()
+            .committed
+            .iter_mut()
+        {
+            c.ruptured = true;
+        }
+        *world.get_mut::<crate::components::FibreRupture>(e).unwrap() = crate::components::FibreRupture {
+            ruptured: true,
+            dissipated_mj: 1.0,
+        };
+        world.resource_mut::<systems::damage::PendingDamage>().ruptured.push(e);
+        // ... then a cut of the same element in round k + 1 saves its state.
+        systems::crack::save_entity(&mut world, e);
+        rollback_attempt(&mut world);
+        let ip = world.get::<crate::components::PlyIntegration>(e).unwrap();
+        assert!(
+            ip.committed.iter().all(|c| !c.ruptured),
+            "the rupture survived the rollback"
+        );
+        assert!(!world.get::<crate::components::FibreRupture>(e).unwrap().ruptured);
+        assert!(world.resource::<systems::damage::PendingDamage>().ruptured.is_empty());
+    }
 }

@@ -179,6 +179,9 @@ pub struct Equilibrium {
     /// `LoadState.displacement_target`, because the dissipation predictor was not usable (an
     /// elastic response: P₀ − U₀·K_t ≤ 0, or |ΔU| above the largest displacement step).
     pub fell_back_to_displacement: bool,
+    /// Fibre ruptures of the attempt when it failed (0 if it converged or ruptured nothing): the
+    /// stepper tells an unstable rupture cascade from other non-convergence by it.
+    pub ruptures_at_failure: usize,
 }
 
 /// Per-stage wall-clock totals (seconds), Rapier-style.

@@ -761,7 +761,7 @@ fn undo_mut(world: &mut World) -> Mut<'_, AugmentUndo> {
 }
 
 /// Saves an entity's augmentable components (first call per increment only).
-fn save_entity(world: &mut World, e: Entity) {
+pub(crate) fn save_entity(world: &mut World, e: Entity) {
     if undo_mut(world).saved.contains_key(&e) {
         return;
     }

@@ -196,6 +196,7 @@ pub fn solve_equilibrium(world: &mut World) {
             Err((iters, msg)) => {
                 eq.iterations += iters;
                 let ruptures = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
+                eq.ruptures_at_failure = ruptures;
                 eq.failure = Some(if round == 0 {
                     msg
                 } else if hold_u {
@@ -277,6 +278,7 @@ pub fn solve_equilibrium(world: &mut World) {
             return;
         }
     }
+    eq.ruptures_at_failure = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
     eq.failure = Some(format!(
         "damage did not settle within {} re-equilibrations at one load level",
         settings.max_damage_rounds
@@ -698,7 +700,17 @@ fn newton_iterations(
         }
         iters += 1;
     }
+    // The secant tangent at the committed state is the unloading stiffness k_u itself, so a
+    // bordered predictor with it is degenerate (the constraint reads it as an elastic response):
+    // a secant phase under dissipation control takes its predictor with the consistent tangent.
+    let consistent_predictor = check_predictor && world.resource::<crate::resources::TangentMode>().secant;
+    if consistent_predictor {
+        world.resource_mut::<crate::resources::TangentMode>().secant = false;
+    }
     let (mut r, mut fref) = evaluate(world);
+    if consistent_predictor {
+        world.resource_mut::<crate::resources::TangentMode>().secant = true;
+    }
     // After the predictor only the residual decides (a linear problem converges in one step).
     let mut last_energy = 0.0;
     // Iteration at which this phase last improved the best iterate (the stall rule's candidate).

@@ -16,7 +16,7 @@
 //!    every interface and ply integration-point state must agree.
 //! 2. `rejected_attempts_mid_run_leave_no_trace`: run A replays B's accepted load levels through the
 //!    `Increment` schedule exactly as `run_load_steps` does (including its
-//!    `systems::damage::rollback_pending_damage` after a rejection), but before every accepted level it makes an
+//!    `pipeline::rollback_attempt` after a rejection), but before every accepted level it makes an
 //!    attempt far ahead (ΔU = 0.06 mm, `max_iterations = 1`) that must be rejected, including from
 //!    states with a softening zone and a delamination. The rejected attempts are checked to have
 //!    produced trial states that differ from the committed ones (failed points, other displacements),
@@ -279,7 +279,7 @@ fn rejected_attempts_mid_run_leave_no_trace() {
             committed + 0.06
         );
         // As `run_load_steps` does on a rejection.
-        afem::systems::damage::rollback_pending_damage(&mut world);
+        afem::pipeline::rollback_attempt(&mut world);
         rejected += 1;
         if damaged_before {
             rejected_from_damage += 1;

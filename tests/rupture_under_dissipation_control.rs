@@ -25,10 +25,17 @@
 //!   the ruptured set and the post-drop stress equal the displacement-controlled run's (1e-9).
 //! * Energy conservation: at fixed U no work is done in the damage rounds, so the rupture release
 //!   booked is the drop of stored energy and |W − U − D|/W ≤ 1e-9 in every increment.
+//! * `a_cascade_that_cannot_settle_ends_as_unstable_rupture`: with `solver.max_damage_rounds = 2`
+//!   (the cascade needs 5 rounds) every attempt that reaches the rupture strain fails with
+//!   ruptures pending, at any step size. The run must end as `Termination::UnstableRupture` (an
+//!   ultimate failure), not as a generic non-convergence, just below the rupture displacement
+//!   U_r = εf / max(ε11)/U (linear elasticity, from the first increment): U_end < U_r ≤ U_end +
+//!   ΔU_min under displacement control, U_r − U_end ≤ 1 % of U_r under dissipation control, with
+//!   no rupture committed.
 
 use std::path::{Path, PathBuf};
 
-use afem::components::FibreRupture;
+use afem::components::{ElementAverage, FibreRupture};
 use afem::config::{CaseConfig, PathFollowing};
 use afem::pipeline::Termination;
 use afem::resources::{Equilibrium, History, Measures};
@@ -166,5 +173,54 @@ fn the_rupture_cascade_runs_at_fixed_u_and_the_load_drops() {
             i.row.energy_balance_error,
             i.row.applied_displacement_mm
         );
+    }
+}
+
+/// The largest element fibre strain ε11 of the committed state.
+fn max_eps11(world: &bevy_ecs::world::World) -> f64 {
+    let mut q = world.try_query::<&ElementAverage>().expect("ElementAverage components");
+    q.iter(world).map(|a| a.strain_local[0]).fold(f64::MIN, f64::max)
+}
+
+#[test]
+fn a_cascade_that_cannot_settle_ends_as_unstable_rupture() {
+    const EF: f64 = 0.035;
+    let mut arc_case = case();
+    arc_case.solver.max_damage_rounds = 2;
+    let mut disp_case = arc_case.clone();
+    disp_case.solver.path_following = PathFollowing::Displacement;
+    disp_case.solver.dissipation_from = None;
+    let du_min =
+        disp_case.load.max_displacement / disp_case.load.increments as f64 * disp_case.load.min_increment_fraction;
+    for (name, c) in [("displacement", &disp_case), ("dissipation", &arc_case)] {
+        let mut first: Option<(f64, f64)> = None;
+        let mut committed_ruptures = 0;
+        let out = run_case(c, &RunOptions::in_memory(1), |world| {
+            let row = world.resource::<History>().rows.last().unwrap().clone();
+            first.get_or_insert((row.applied_displacement_mm, max_eps11(world)));
+            committed_ruptures = committed_ruptures.max(row.fibre_ruptures);
+        })
+        .expect("run");
+        let (u1, e1) = first.expect("increments");
+        let u_r = EF * u1 / e1;
+        println!("{name} control: {:?}; U_r = {u_r:.9} mm", out.termination);
+        let Termination::UnstableRupture { at_mm, ruptures, .. } = out.termination else {
+            panic!(
+                "{name} control ended {:?}, expected an unstable rupture",
+                out.termination
+            );
+        };
+        assert!(ruptures > 0, "the failed attempt ruptured fibres");
+        assert_eq!(committed_ruptures, 0, "no rupture is committed");
+        assert!(at_mm < u_r, "{name}: ended at U = {at_mm} mm, past U_r = {u_r} mm");
+        if name == "displacement" {
+            assert!(
+                u_r <= at_mm + du_min * (1.0 + 1e-9),
+                "ended at U = {at_mm} mm, more than ΔU_min = {du_min} mm below U_r = {u_r} mm"
+            );
+        } else {
+            assert!(u_r - at_mm <= 0.01 * u_r, "ended at U = {at_mm} mm, U_r = {u_r} mm");
+        }
+        assert!(out.summary.completed, "an unstable rupture is an ultimate failure");
     }
 }
