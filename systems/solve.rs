@@ -263,6 +263,19 @@ pub fn solve_equilibrium(world: &mut World) {
                         .map(|f| f.dissipated_mj)
                         .unwrap_or(0.0);
                 }
+                // A root far along the constraint: legitimate steps move U by less than the five
+                // largest displacement steps the stepper aims at (measured on the DNT: a step from
+                // U = 0.420 mm converged at U = −0.081 mm, in compression, with reverse shear
+                // plasticity booked as its dissipation). Refused; the halved τ finds the near root.
+                if (l.applied - c.u0).abs() > 0.5 * c.du_cap {
+                    eq.failure = Some(format!(
+                        "dissipation control: the step moved U by {:.3e} mm, more than five largest \
+                         displacement steps (a far root of the constraint)",
+                        l.applied - c.u0
+                    ));
+                    world.insert_resource(eq);
+                    return;
+                }
                 if (eq.rounds == 1 || !ruptured.is_empty()) && l.applied < c.u0 && booked < 0.1 * c.tau {
                     eq.failure = Some(format!(
                         "dissipation control: the step unloaded elastically (booked dissipation \
