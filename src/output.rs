@@ -76,47 +76,77 @@ pub fn history_row(m: &Measures, rounds: usize) -> String {
     v.join(",")
 }
 
-/// The CSV sink (absent when the run writes no files).
-#[derive(Resource, Default)]
-pub struct CsvSink {
+/// Which file a [`LineSink`] writes: its name in the output folder and its header line.
+pub trait LineFile: Send + Sync + 'static {
+    /// File name in the output folder.
+    const NAME: &'static str;
+    /// First line (the CSV header), if any.
+    fn header() -> Option<String>;
+}
+
+/// A line-oriented output file, flushed line by line so that an interrupted run keeps every
+/// line written (absent, `file: None`, when the run writes no files). On a write error the file
+/// is closed with a message and the run goes on.
+#[derive(Resource)]
+pub struct LineSink<K: LineFile> {
     /// Open file.
     pub file: Option<std::fs::File>,
     /// Path.
     pub path: PathBuf,
+    kind: std::marker::PhantomData<K>,
 }
 
-/// Creates the file at `path`, writing `header` as its first line if given.
-fn create_line_file(path: &Path, header: Option<&str>) -> std::io::Result<std::fs::File> {
-    let mut file = std::fs::File::create(path)?;
-    if let Some(h) = header {
-        writeln!(file, "{h}")?;
-        file.flush()?;
+impl<K: LineFile> Default for LineSink<K> {
+    fn default() -> Self {
+        Self {
+            file: None,
+            path: PathBuf::new(),
+            kind: std::marker::PhantomData,
+        }
     }
-    Ok(file)
 }
 
-/// Appends `line` to an open file and flushes it to the OS (nothing if the file is closed).
-fn append_line(file: &mut Option<std::fs::File>, line: &str) -> std::io::Result<()> {
-    if let Some(f) = file.as_mut() {
-        writeln!(f, "{line}")?;
-        f.flush()?;
-    }
-    Ok(())
-}
-
-impl CsvSink {
-    /// Creates `dir/history.csv` and writes the header.
+impl<K: LineFile> LineSink<K> {
+    /// Creates `dir/K::NAME` and writes the header, if any.
     pub fn create(dir: &Path) -> std::io::Result<Self> {
-        let path = dir.join("history.csv");
-        let file = create_line_file(&path, Some(&HISTORY_COLUMNS.join(",")))?;
-        Ok(Self { file: Some(file), path })
+        let path = dir.join(K::NAME);
+        let mut file = std::fs::File::create(&path)?;
+        if let Some(h) = K::header() {
+            writeln!(file, "{h}")?;
+            file.flush()?;
+        }
+        Ok(Self {
+            file: Some(file),
+            path,
+            kind: std::marker::PhantomData,
+        })
     }
 
-    /// Appends one row and flushes it to the OS.
-    pub fn write_row(&mut self, row: &str) -> std::io::Result<()> {
-        append_line(&mut self.file, row)
+    /// Appends one line and flushes it to the OS (nothing if the file is closed); on an error
+    /// the file is closed with a message.
+    pub fn write_line(&mut self, line: &str) {
+        let Some(f) = self.file.as_mut() else {
+            return;
+        };
+        if let Err(e) = writeln!(f, "{line}").and_then(|_| f.flush()) {
+            eprintln!("afem: cannot write {}: {e}", self.path.display());
+            self.file = None;
+        }
     }
 }
+
+/// `history.csv` (columns [`HISTORY_COLUMNS`]).
+pub struct HistoryFile;
+
+impl LineFile for HistoryFile {
+    const NAME: &'static str = "history.csv";
+    fn header() -> Option<String> {
+        Some(HISTORY_COLUMNS.join(","))
+    }
+}
+
+/// The history sink: one row per converged increment.
+pub type CsvSink = LineSink<HistoryFile>;
 
 /// The columns of `attempts.csv`, in order.
 pub const ATTEMPT_COLUMNS: [&str; 11] = [
@@ -139,30 +169,17 @@ pub const ATTEMPT_COLUMNS: [&str; 11] = [
 /// for), the U it reached, the fibre ruptures it rolled back (0 for a converged attempt, whose
 /// ruptures are in `history.csv`), and the failure message of a rejected attempt (double-quoted). `increment` is the number the increment gets (or would have got) in
 /// `history.csv`. For diagnosing where and why the stepper cut back.
-#[derive(Resource, Default)]
-pub struct AttemptSink {
-    /// Open file.
-    pub file: Option<std::fs::File>,
-    /// Path.
-    pub path: PathBuf,
-}
+pub struct AttemptFile;
 
-impl AttemptSink {
-    /// Creates `dir/attempts.csv` and writes the header.
-    pub fn create(dir: &Path) -> std::io::Result<Self> {
-        let path = dir.join("attempts.csv");
-        let file = create_line_file(&path, Some(&ATTEMPT_COLUMNS.join(",")))?;
-        Ok(Self { file: Some(file), path })
-    }
-
-    /// Appends one row and flushes it; on an error the file is closed and the run goes on.
-    pub fn write_row(&mut self, row: &str) {
-        if let Err(e) = append_line(&mut self.file, row) {
-            eprintln!("afem: cannot write {}: {e}", self.path.display());
-            self.file = None;
-        }
+impl LineFile for AttemptFile {
+    const NAME: &'static str = "attempts.csv";
+    fn header() -> Option<String> {
+        Some(ATTEMPT_COLUMNS.join(","))
     }
 }
+
+/// The attempt sink (see [`AttemptFile`]).
+pub type AttemptSink = LineSink<AttemptFile>;
 
 /// `patterns.jsonl`: one JSON line per converged increment with the damage pattern, for the crack
 /// pattern plots of the validation report. Each line:
@@ -171,24 +188,14 @@ impl AttemptSink {
 /// 1 splitting, 2 off-axis; D the largest cohesive failure index of the segment; interface state
 /// 2 for an element with a failed point (delaminated), 1 for one with 0 < D < 1 (process zone);
 /// intact interface elements are left out.
-#[derive(Resource, Default)]
-pub struct PatternSink {
-    /// Open file.
-    pub file: Option<std::fs::File>,
-    /// Path.
-    pub path: PathBuf,
-}
+pub struct PatternFile;
 
-impl PatternSink {
-    /// Creates `dir/patterns.jsonl`.
-    pub fn create(dir: &Path) -> std::io::Result<Self> {
-        let path = dir.join("patterns.jsonl");
-        let file = create_line_file(&path, None)?;
-        Ok(Self { file: Some(file), path })
-    }
-
-    /// Appends one line and flushes it.
-    pub fn write_line(&mut self, line: &str) -> std::io::Result<()> {
-        append_line(&mut self.file, line)
+impl LineFile for PatternFile {
+    const NAME: &'static str = "patterns.jsonl";
+    fn header() -> Option<String> {
+        None
     }
 }
+
+/// The crack-pattern sink (see [`PatternFile`]).
+pub type PatternSink = LineSink<PatternFile>;

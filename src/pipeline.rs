@@ -405,20 +405,18 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                     tau = Some(t);
                     du = (du * 0.5).max(du_min);
                     if t < tau0 / 64.0 * (1.0 - 1e-12) {
-                        if eq.ruptures_at_failure > 0 {
-                            // Relaxation does not help here: at rest it loads nothing further,
-                            // and the next step ruptures again.
-                            return unstable_rupture(world, &eq);
-                        }
-                        if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
-                            relaxing = true;
-                            continue;
-                        }
-                        return Termination::NoConvergence(format!(
+                        let message = format!(
                             "dissipation control at the smallest step τ = {:.3e} mJ: {}",
                             tau0 / 64.0,
-                            eq.failure.unwrap_or_default()
-                        ));
+                            eq.failure.as_deref().unwrap_or_default()
+                        );
+                        match after_smallest_step(world, &case, &eq, message) {
+                            Some(end) => return end,
+                            None => {
+                                relaxing = true;
+                                continue;
+                            }
+                        }
                     }
                 }
             }
@@ -456,14 +454,14 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 }
                 du *= 0.5;
                 if du < du_min * (1.0 - 1e-12) {
-                    if eq.ruptures_at_failure > 0 {
-                        return unstable_rupture(world, &eq);
+                    let message = eq.failure.clone().unwrap_or_default();
+                    match after_smallest_step(world, &case, &eq, message) {
+                        Some(end) => return end,
+                        None => {
+                            relaxing = true;
+                            continue;
+                        }
                     }
-                    if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
-                        relaxing = true;
-                        continue;
-                    }
-                    return Termination::NoConvergence(eq.failure.unwrap_or_default());
                 }
             }
         }
@@ -478,6 +476,20 @@ fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -
     st.switched_at_mm = Some(committed);
     st.first_step_mj = tau0;
     tau0
+}
+
+/// What follows a failed attempt at the smallest step: the end as an unstable rupture if the
+/// attempt ruptured fibres (relaxation does not help there: at rest it loads nothing further,
+/// and the next step ruptures again), `None` for relaxation at fixed U when it is configured,
+/// else the end without convergence, with `message`.
+fn after_smallest_step(world: &World, case: &CaseConfig, eq: &Equilibrium, message: String) -> Option<Termination> {
+    if eq.ruptures_at_failure > 0 {
+        return Some(unstable_rupture(world, eq));
+    }
+    if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
+        return None;
+    }
+    Some(Termination::NoConvergence(message))
 }
 
 /// The end of a run whose smallest step fails in a fibre-rupture cascade.
@@ -525,7 +537,7 @@ fn log_attempt(world: &mut World, control: &str, (increment, committed): (usize,
         "{increment},{control},{:e},{target},{tau},{},{:e},{},{},{ruptures},\"{failure}\"",
         committed, eq.converged, l.applied, eq.rounds, eq.iterations
     );
-    world.resource_mut::<crate::output::AttemptSink>().write_row(&row);
+    world.resource_mut::<crate::output::AttemptSink>().write_line(&row);
 }
 
 /// Reaction force of the last committed increment (N; 0 before the first).

@@ -8,10 +8,7 @@ use crate::resources::{Equilibrium, Measures, StageTimers};
 /// Appends the committed measures to `history.csv` (flushed per row).
 pub fn log_history(m: Res<Measures>, eq: Res<Equilibrium>, mut csv: ResMut<CsvSink>, mut t: ResMut<StageTimers>) {
     let t0 = std::time::Instant::now();
-    if let Err(e) = csv.write_row(&history_row(&m, eq.rounds)) {
-        eprintln!("afem: cannot write {}: {e}", csv.path.display());
-        csv.file = None;
-    }
+    csv.write_line(&history_row(&m, eq.rounds));
     t.output += t0.elapsed().as_secs_f64();
 }
 
@@ -109,10 +106,7 @@ pub fn log_crack_pattern(
         first = false;
     }
     line.push_str("]}");
-    if let Err(e) = sink.write_line(&line) {
-        eprintln!("afem: cannot write {}: {e}", sink.path.display());
-        sink.file = None;
-    }
+    sink.write_line(&line);
     t.output += t0.elapsed().as_secs_f64();
 }
 
