@@ -576,7 +576,9 @@ mod tests {
 
     /// An element that ruptures and is then cut in the same attempt is intact again after the
     /// rollback (the saved integration state, taken after the rupture, must not bring the flags
-    /// back). Case: `assets/verification/notched_rupture.toml`.
+    /// back). Reference: DESIGN.md 5, a cut-back attempt leaves no trace, so the state after the
+    /// rollback is the committed state before the attempt (intact element, no pending rupture);
+    /// exact. Case: `assets/verification/notched_rupture.toml`.
     #[test]
     fn rollback_clears_a_rupture_saved_by_a_later_cut() {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/notched_rupture.toml");
