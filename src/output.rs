@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::resources::Measures;
 
 /// The columns of `history.csv`, in order.
-pub const HISTORY_COLUMNS: [&str; 29] = [
+pub const HISTORY_COLUMNS: [&str; 30] = [
     "increment",
     "applied_displacement_mm",
     "gauge_displacement_mm",
@@ -38,11 +38,12 @@ pub const HISTORY_COLUMNS: [&str; 29] = [
     "viscous_energy_mj",
     "open_transverse_cracks",
     "open_transverse_crack_density_per_mm",
+    "dynamic_release_mj",
 ];
 
 /// Formats one history row (floats in shortest round-trip form, so rows are bit-exact).
 pub fn history_row(m: &Measures, rounds: usize) -> String {
-    let v: [String; 29] = [
+    let v: [String; 30] = [
         m.increment.to_string(),
         format!("{:e}", m.applied_displacement_mm),
         format!("{:e}", m.gauge_displacement_mm),
@@ -72,6 +73,7 @@ pub fn history_row(m: &Measures, rounds: usize) -> String {
         format!("{:e}", m.viscous_energy_mj),
         m.open_transverse_cracks.to_string(),
         format!("{:e}", m.open_transverse_crack_density_per_mm),
+        format!("{:e}", m.dynamic_release_mj),
     ];
     v.join(",")
 }

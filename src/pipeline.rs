@@ -165,8 +165,9 @@ pub enum Termination {
     Interrupted,
     /// Ultimate failure by an unstable fibre-rupture cascade: at the smallest step, the attempt
     /// that reaches the rupture strain cannot be re-equilibrated at fixed U once fibres rupture
-    /// (DESIGN.md 3.5: the cascade across the ligament is the ultimate failure). The last
-    /// converged increment is the peak; the load drop after it is not computed.
+    /// (DESIGN.md 3.5: the cascade across the ligament is the ultimate failure), and, with
+    /// `solver.relaxation_steps`, neither can the viscous rupture step at its smallest pseudo-time
+    /// step. The last converged increment is the peak; the load drop after it is not computed.
     UnstableRupture {
         /// U of the last converged increment (mm).
         at_mm: f64,
@@ -199,8 +200,9 @@ impl Termination {
             } => format!(
                 "ultimate failure (unstable fibre rupture): from U = {at_mm} mm, the smallest step that \
                  reaches the rupture strain ruptures {ruptures} elements and finds no equilibrium at \
-                 fixed U (the damage keeps spreading); the load drop after the peak is not computed \
-                 ({detail})"
+                 fixed U (the damage keeps spreading; with solver.relaxation_steps, not even with the \
+                 viscous rupture step at the smallest pseudo-time step); the load drop after the peak \
+                 is not computed ({detail})"
             ),
         }
     }
@@ -214,9 +216,17 @@ impl Termination {
     }
 }
 
+/// Smallest pseudo-time step of relaxation, as a fraction of ΔU_min/U_max (ten halvings).
+pub const MIN_RELAXATION_DT: f64 = 1.0 / 1024.0;
+
 /// Relaxation steps taken (pseudo-time steps at fixed U, `solver.relaxation_steps`).
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct RelaxationSteps(pub usize);
+
+/// Rupture steps taken: viscous displacement steps of ΔU_min after the smallest step failed with
+/// fibres rupturing (the first step of a relaxation; `solver.relaxation_steps`).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct RuptureSteps(pub usize);
 
 /// Work of the dissipation-controlled stepper (`solver.path_following = "dissipation"`).
 #[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize)]
@@ -304,6 +314,10 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
     // Relaxation (solver.relaxation_steps > 0 with viscosity): pseudo-time steps at fixed U.
     let mut relaxing = false;
     let mut relax_steps = 0usize;
+    // Pseudo-time step of relaxation, as a fraction of ΔU_min/U_max, and the displacement the
+    // next relaxation step first adds (ΔU_min after a failed rupture step, else 0).
+    let mut relax_dt = 1.0f64;
+    let mut push = 0.0f64;
     // Dissipation control (solver.path_following = "dissipation"): τ once switched.
     let mut tau: Option<f64> = None;
     let mut tau0 = 0.0;
@@ -312,38 +326,61 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             return Termination::Interrupted;
         }
         if relaxing {
-            // Hold U and advance pseudo-time by ΔU_min/U_max: the viscous regularisation lets an
-            // unstable crack advance gradually, and the load drops at fixed displacement.
+            // Hold U (after a push of `push`, the rupture step) and advance pseudo-time by
+            // dt·ΔU_min/U_max: the viscous regularisation lets an unstable crack or rupture cascade
+            // advance gradually, and the load drops at fixed displacement. A failed step halves
+            // dt (a stiffer viscous term, ζ = η/Δt) down to 1/1024; a converged one doubles it
+            // back towards 1.
             let committed = world.resource::<LoadState>().committed;
             let f_before = last_reaction_force(world);
             {
                 let mut l = world.resource_mut::<LoadState>();
-                l.applied = committed;
-                l.pseudo_dt = du_min / case.load.max_displacement;
+                l.applied = committed + push;
+                l.pseudo_dt = relax_dt * du_min / case.load.max_displacement;
+                // At held U (no push) the step does no work: what it releases beyond the laws is
+                // the dynamic release. A rupture step loads, and its balance is checked.
+                l.unstable_step = push == 0.0;
             }
-            let result = attempt_increment(world, "relaxation", &case, &mut on_increment);
-            world.resource_mut::<LoadState>().pseudo_dt = 0.0;
-            if result.is_ok() {
-                world.resource_mut::<RelaxationSteps>().0 += 1;
+            let control = if push > 0.0 { "rupture" } else { "relaxation" };
+            let result = attempt_increment(world, control, &case, &mut on_increment);
+            {
+                let mut l = world.resource_mut::<LoadState>();
+                l.pseudo_dt = 0.0;
+                l.unstable_step = false;
             }
             match result {
                 Err(eq) => {
-                    if eq.ruptures_at_failure > 0 {
-                        return unstable_rupture(world, &eq);
+                    relax_dt *= 0.5;
+                    if relax_dt < MIN_RELAXATION_DT * (1.0 - 1e-12) {
+                        if eq.ruptures_at_failure > 0 {
+                            return unstable_rupture(world, &eq);
+                        }
+                        return Termination::NoConvergence(format!(
+                            "{control} step at fixed U failed at the smallest pseudo-time step: {}",
+                            eq.failure.unwrap_or_default()
+                        ));
                     }
-                    return Termination::NoConvergence(format!(
-                        "relaxation step at fixed U failed: {}",
-                        eq.failure.unwrap_or_default()
-                    ));
+                    continue;
                 }
-                Ok(true) => return Termination::LoadDrop,
-                Ok(false) => {}
+                Ok(drop) => {
+                    if push > 0.0 {
+                        world.resource_mut::<RuptureSteps>().0 += 1;
+                    } else {
+                        world.resource_mut::<RelaxationSteps>().0 += 1;
+                    }
+                    if drop {
+                        return Termination::LoadDrop;
+                    }
+                }
             }
+            let pushed = push > 0.0;
+            push = 0.0;
+            relax_dt = (relax_dt * 2.0).min(1.0);
             relax_steps += 1;
             let eq = world.resource::<Equilibrium>().clone();
             let f_after = last_reaction_force(world);
             // Quiet (no insertion round, load steady to 0.1 %): resume loading at the smallest step.
-            if eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
+            if !pushed && eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
                 relaxing = false;
                 du = du_min;
                 if let Some(t) = tau.as_mut() {
@@ -413,7 +450,8 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                         match after_smallest_step(world, &case, &eq, message) {
                             Some(end) => return end,
                             None => {
-                                relaxing = true;
+                                (relaxing, relax_dt) = (true, 1.0);
+                                push = if eq.ruptures_at_failure > 0 { du_min } else { 0.0 };
                                 continue;
                             }
                         }
@@ -458,7 +496,8 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                     match after_smallest_step(world, &case, &eq, message) {
                         Some(end) => return end,
                         None => {
-                            relaxing = true;
+                            (relaxing, relax_dt) = (true, 1.0);
+                            push = if eq.ruptures_at_failure > 0 { du_min } else { 0.0 };
                             continue;
                         }
                     }
@@ -478,16 +517,16 @@ fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -
     tau0
 }
 
-/// What follows a failed attempt at the smallest step: the end as an unstable rupture if the
-/// attempt ruptured fibres (relaxation does not help there: at rest it loads nothing further,
-/// and the next step ruptures again), `None` for relaxation at fixed U when it is configured,
-/// else the end without convergence, with `message`.
+/// What follows a failed attempt at the smallest step: relaxation at fixed U when it is
+/// configured (`None`; after an attempt that ruptured fibres, it starts with the rupture step, a
+/// viscous displacement step of ΔU_min), else the end: as an unstable rupture if the attempt
+/// ruptured fibres, without convergence otherwise (with `message`).
 fn after_smallest_step(world: &World, case: &CaseConfig, eq: &Equilibrium, message: String) -> Option<Termination> {
-    if eq.ruptures_at_failure > 0 {
-        return Some(unstable_rupture(world, eq));
-    }
     if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
         return None;
+    }
+    if eq.ruptures_at_failure > 0 {
+        return Some(unstable_rupture(world, eq));
     }
     Some(Termination::NoConvergence(message))
 }

@@ -332,6 +332,7 @@ pub fn log_increment(world: &mut World) {
         ("dissipated_energy_mj", m.dissipated_energy_mj),
         ("delaminated_area_mm2", m.delaminated_area_mm2),
         ("energy_balance_error", m.energy_balance_error),
+        ("dynamic_release_mj", m.dynamic_release_mj),
         ("fibre_ruptures", m.fibre_ruptures as f64),
         ("plastic_energy_mj", m.plastic_energy_mj),
         ("split_length_mm", m.split_length_mm),

@@ -154,6 +154,9 @@ pub struct LoadState {
     /// Under dissipation control: U of the displacement step taken instead when the committed
     /// state responds elastically (mm).
     pub displacement_target: f64,
+    /// The increment is a relaxation or rupture step (held U after an unstable failure at the
+    /// smallest step): what it releases beyond the laws is booked as the dynamic release.
+    pub unstable_step: bool,
 }
 
 /// Outcome of the last equilibrium attempt.
@@ -255,9 +258,16 @@ pub struct Measures {
     pub viscous_energy_mj: f64,
     /// Energy released by fibre rupture (mJ).
     pub rupture_energy_mj: f64,
+    /// Dynamic release (mJ, cumulative): in relaxation and rupture steps (held U after an
+    /// unstable failure), the energy the structure gives up beyond what the laws book, W − U − D
+    /// gained in the step. A quasi-static model has no kinetic energy; in the test this energy
+    /// leaves the drop as motion, sound and heat. Not dissipated by any law of the model, so not
+    /// part of `dissipated_energy_mj`; the energy balance counts it apart.
+    pub dynamic_release_mj: f64,
     /// Relative residual of the accepted equilibrium (-).
     pub relative_residual: f64,
-    /// |W − U − D| / W (-).
+    /// |W − U − D − R| / W (-), R = `dynamic_release_mj` (0 unless a relaxation or rupture step
+    /// ran; within those steps the error therefore stays at the value it had before them).
     pub energy_balance_error: f64,
     /// Interface process-zone area (mm²): points past the peak traction (softening) but not failed.
     pub process_zone_area_mm2: f64,

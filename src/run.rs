@@ -84,8 +84,14 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Threads used.
     pub threads: usize,
-    /// Largest |W − U − D| / W over the run.
+    /// Largest |W − U − D − R| / W over the run (R: `dynamic_release_mj`).
     pub max_energy_balance_error: f64,
+    /// Dynamic release R at the end (mJ): the energy that relaxation and rupture steps (held U
+    /// after an unstable failure) release beyond what the laws book, the kinetic energy of the
+    /// drop in a test; and its share of the external work (-).
+    pub dynamic_release_mj: f64,
+    /// See `dynamic_release_mj`.
+    pub dynamic_release_share_of_work: f64,
     /// Energy dissipated by the viscous regularisation over the run (mJ; 0 when off), and its
     /// share of all dissipated energy (-).
     pub viscous_energy_mj: f64,
@@ -107,6 +113,8 @@ pub struct Summary {
     pub stalled_attempts: usize,
     /// Relaxation steps at fixed U taken (`solver.relaxation_steps`).
     pub relaxation_steps: usize,
+    /// Rupture steps taken (viscous ΔU_min steps through a fibre-rupture cascade).
+    pub rupture_steps: usize,
     /// Dissipation control (`solver.path_following = "dissipation"`): steps, switch point, τ.
     pub path_following: crate::pipeline::PathFollowingStats,
     /// Dofs at the end (ghost dofs added by augmentation included).
@@ -181,6 +189,14 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         wall_time_s: info.start.elapsed().as_secs_f64(),
         threads: info.threads,
         max_energy_balance_error: h.rows.iter().map(|r| r.energy_balance_error).fold(0.0, f64::max),
+        dynamic_release_mj: h.rows.last().map_or(0.0, |r| r.dynamic_release_mj),
+        dynamic_release_share_of_work: h.rows.last().map_or(0.0, |r| {
+            if r.external_work_mj > 0.0 {
+                r.dynamic_release_mj / r.external_work_mj
+            } else {
+                0.0
+            }
+        }),
         viscous_energy_mj: h.rows.last().map_or(0.0, |r| r.viscous_energy_mj),
         viscous_share_of_dissipation: h.rows.last().map_or(0.0, |r| {
             if r.dissipated_energy_mj > 0.0 {
@@ -225,6 +241,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         },
         stalled_attempts: world.resource::<crate::systems::solve::StalledIncrements>().0,
         relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,
+        rupture_steps: world.resource::<crate::pipeline::RuptureSteps>().0,
         path_following: *world.resource::<crate::pipeline::PathFollowingStats>(),
         dofs_end: world.resource::<Dofs>().map.n_dofs,
         cracks: h.rows.last().map(|r| r.cracks).unwrap_or(0),

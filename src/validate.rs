@@ -319,11 +319,27 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
     let r = range(&t, "max_energy_balance_error", &tpath)?;
     let worst = balance.iter().copied().fold(0.0, f64::max);
     checks.push(Check {
-        quantity: "energy balance: largest (W − U − D)/W over the increments, in magnitude".into(),
+        quantity: "energy balance: largest (W − U − D − R)/W over the increments, in magnitude".into(),
         target: format!("≤ {:.1} %", 100.0 * r[1]),
         result: format!("{:.3} %", 100.0 * worst),
         pass: Some(within(worst, r)),
         reported_only: false,
+    });
+    let release = s.get("dynamic_release_mj").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    let share = s
+        .get("dynamic_release_share_of_work")
+        .and_then(|v| v.as_f64())
+        .unwrap_or(0.0);
+    checks.push(Check {
+        quantity: "dynamic release R: what the steps at held U after an unstable failure release \
+                   beyond the laws (reported)"
+            .into(),
+        target: "– (the kinetic energy of the drop; a quasi-static model cannot book it, so the \
+                 balance in those steps is closed by R, not checked)"
+            .into(),
+        result: format!("{release:.2} mJ ({:.1} % of W)", 100.0 * share),
+        pass: None,
+        reported_only: true,
     });
 
     if let Some(eps) = t

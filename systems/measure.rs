@@ -312,6 +312,17 @@ pub fn measure_cracks(world: &mut World) {
     for (_, e) in qi.iter(world) {
         viscous += e.viscous;
     }
+    // The gap W − U − D carried from the last increment, and the dynamic release so far.
+    let (gap_before, release_before) = world
+        .resource::<crate::resources::History>()
+        .rows
+        .last()
+        .map(|r| {
+            let g = r.external_work_mj - r.stored_energy_mj - r.dissipated_energy_mj - r.dynamic_release_mj;
+            (g, r.dynamic_release_mj)
+        })
+        .unwrap_or((0.0, 0.0));
+    let unstable = world.resource::<crate::resources::LoadState>().unstable_step;
     let mut m = world.resource_mut::<Measures>();
     m.split_length_mm = cm.split_length;
     m.split_open_length_mm = cm.split_open_length;
@@ -327,8 +338,14 @@ pub fn measure_cracks(world: &mut World) {
     m.stored_energy_mj += crack_stored;
     m.dissipated_energy_mj += crack_energy;
     let w = m.external_work_mj;
+    let gap = w - m.stored_energy_mj - m.dissipated_energy_mj;
+    m.dynamic_release_mj = if unstable {
+        release_before + (gap - release_before - gap_before)
+    } else {
+        release_before
+    };
     m.energy_balance_error = if w.abs() > 1e-300 {
-        (w - m.stored_energy_mj - m.dissipated_energy_mj).abs() / w.abs()
+        (gap - m.dynamic_release_mj).abs() / w.abs()
     } else {
         0.0
     };

@@ -21,7 +21,12 @@
 //!   ½σ̂n²/E2·V, minus everything booked (1 %). KNOWN LIMITATION, measured: the viscous work of
 //!   a relaxation step is booked as ½ζΔδ² (trapezoid), which captures only a small part of what an
 //!   implicit step at fixed U releases; here 66 % of the work is left unbooked, the analogue of
-//!   the kinetic energy of a real snap. The energy balance therefore flags an unstable drop.
+//!   the kinetic energy of a real snap;
+//! * that unbooked part, less the gap the loading steps leave, is the dynamic release R
+//!   (`dynamic_release_mj`) to 1e-9 of W: it grows
+//!   only in relaxation steps and never falls (a step at fixed U does no work, so U + D cannot
+//!   rise, second law), and the balance |W − U − D − R|/W stays at its value before the drop
+//!   (1e-9).
 
 use std::path::Path;
 
@@ -104,4 +109,39 @@ fn unstable_crack_relaxes_to_a_load_drop_at_fixed_displacement() {
         (unbooked - expect).abs() <= 0.01 * stored_peak,
         "{unbooked} vs {expect}"
     );
+    let w = last.external_work_mj;
+    // The gap W − U − D that loading steps left (quasi-static error) is not part of R.
+    let gap = |r: &afem::resources::Measures| r.external_work_mj - r.stored_energy_mj - r.dissipated_energy_mj;
+    let mut loading_gap = 0.0;
+    for k in 1..rows.len() {
+        if rows[k].applied_displacement_mm != rows[k - 1].applied_displacement_mm {
+            loading_gap += gap(&rows[k]) - gap(&rows[k - 1]);
+        }
+    }
+    assert!(
+        (last.dynamic_release_mj - (unbooked - loading_gap - gap(&rows[0]))).abs() <= 1e-9 * w,
+        "dynamic release {} vs unbooked {unbooked} less the loading steps' {loading_gap}",
+        last.dynamic_release_mj
+    );
+    let balance_before = rows[..=ipk].iter().map(|r| r.energy_balance_error).fold(0.0, f64::max);
+    for k in 1..rows.len() {
+        let (a, b) = (&rows[k - 1], &rows[k]);
+        let held = b.applied_displacement_mm == a.applied_displacement_mm;
+        if held {
+            assert!(
+                b.dynamic_release_mj >= a.dynamic_release_mj - 1e-12 * w,
+                "release fell at row {k}"
+            );
+        } else {
+            assert_eq!(
+                b.dynamic_release_mj, a.dynamic_release_mj,
+                "release changed in a loading step {k}"
+            );
+        }
+        assert!(
+            b.energy_balance_error <= balance_before + 1e-9,
+            "row {k}: balance {}",
+            b.energy_balance_error
+        );
+    }
 }

@@ -1,0 +1,138 @@
+//! Ultimate failure of the double-notched [90/0]s laminate: the load drop after the peak is
+//! computed, case `assets/verification/dnt_short.toml` (every mechanism on, reference calibration,
+//! a 60 mm specimen at le = 0.5 mm so that it runs in about a minute).
+//!
+//! ```text
+//!   quarter model, [90/0] half stack, U on x = 30 mm
+//!
+//!   y=10 ┌──────────────────────────────────────────────┐
+//!        │\   90° ply: transverse cracks                 │
+//!        │ > notch 5 mm, 60°   ─── split (0° ply) ───→    │ → U
+//!   y=5  │/  ligament 5 mm: the 0° fibres rupture across it │
+//!   y=0  └──────────────────────────────────────────────┘
+//!       x=0 (notch plane)
+//! ```
+//!
+//! References and tolerances:
+//! * DESIGN.md 3.5: "the cascade of ruptures across the ligament is the ultimate failure", and
+//!   DESIGN.md 5: the run stops at a configured drop below the peak. Asserted: the run ends by
+//!   the load drop (`Termination::LoadDrop`, the last stress below `stop_load_fraction` of the
+//!   peak) and the ruptured 0° elements sever the ligament: the union of their y extents covers
+//!   [0, W/2 − a] = [0, 5] mm (to 1e-9 mm).
+//! * The drop happens at the rupture displacement: every increment after the peak is a rupture
+//!   step (ΔU_min, one smallest displacement step) or a relaxation step at fixed U, so the last U
+//!   exceeds the peak's by at most ΔU_min (relative 1e-9).
+//! * Without the rupture step and the relaxation (`relaxation_steps = 0`) the same run ends as
+//!   `Termination::UnstableRupture` at the peak's U (bit for bit the same peak): the smallest
+//!   step that reaches the rupture strain finds no equilibrium at fixed U. This is what the
+//!   viscous rupture step is for (measured on this case: 4 rupture attempts, the fourth, at 1/8
+//!   of the pseudo-time step, converges).
+//! * Energy: |W − U − D − R|/W ≤ 1 % in every increment (DESIGN.md 5), the dynamic release R
+//!   never negative and never falling (a step at held U does no work, so U + D cannot rise), and
+//!   the booked rupture release positive.
+
+use std::path::Path;
+
+use afem::components::{FibreRupture, PlyElement};
+use afem::config::CaseConfig;
+use afem::pipeline::Termination;
+use afem::resources::{History, MeshGeometry};
+use afem::run::{run_case, RunOptions};
+
+fn case() -> CaseConfig {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
+    CaseConfig::load(&p).expect("case loads")
+}
+
+#[test]
+fn the_ligament_ruptures_and_the_load_drops() {
+    let c = case();
+    let du_min = c.load.max_displacement / c.load.increments as f64 * c.load.min_increment_fraction;
+    let o = run_case(&c, &RunOptions::in_memory(1), |_| {}).expect("run");
+    let world = &o.world;
+    let rows = &world.resource::<History>().rows;
+    let ipk = (0..rows.len()).fold(0, |b, i| {
+        if rows[i].nominal_stress_mpa > rows[b].nominal_stress_mpa {
+            i
+        } else {
+            b
+        }
+    });
+    let (peak, u_peak) = (rows[ipk].nominal_stress_mpa, rows[ipk].applied_displacement_mm);
+    let last = rows.last().unwrap();
+    println!(
+        "{:?}: {} rows, peak {peak:.2} MPa at U = {u_peak:.6} mm (row {ipk}), last {:.3} MPa at U = {:.6} mm, \
+         {} ruptures; rupture release {:.3} mJ, dynamic release {:.3} mJ of W = {:.3} mJ; rupture steps {}, relaxation steps {}",
+        o.termination,
+        rows.len(),
+        last.nominal_stress_mpa,
+        last.applied_displacement_mm,
+        last.fibre_ruptures,
+        last.rupture_energy_mj,
+        last.dynamic_release_mj,
+        last.external_work_mj,
+        o.summary.rupture_steps,
+        o.summary.relaxation_steps
+    );
+    assert!(o.summary.rupture_steps > 0, "the drop needs a rupture step");
+    assert_eq!(o.termination, Termination::LoadDrop);
+    assert!(last.nominal_stress_mpa < c.load.stop_load_fraction * peak);
+    assert!(
+        last.applied_displacement_mm - u_peak <= du_min * (1.0 + 1e-9),
+        "the drop took U from {u_peak} to {} mm, more than ΔU_min = {du_min} mm",
+        last.applied_displacement_mm
+    );
+
+    // The ruptured 0° elements sever the ligament y ∈ [0, W/2 − a].
+    let ligament = 0.5 * 20.0 - 5.0;
+    let nodes = &world.resource::<MeshGeometry>().mesh.nodes;
+    let mut spans: Vec<(f64, f64)> = Vec::new();
+    let mut q = world.try_query::<(&PlyElement, &FibreRupture)>().expect("ply elements");
+    for (el, fr) in q.iter(world) {
+        if el.ply_index == 1 && fr.ruptured {
+            let ys = el.nodes.map(|n| nodes[n][1]);
+            let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            spans.push((lo, hi));
+        }
+    }
+    spans.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut covered = 0.0f64;
+    for (lo, hi) in &spans {
+        if *lo <= covered + 1e-9 {
+            covered = covered.max(*hi);
+        }
+    }
+    assert!(
+        covered >= ligament - 1e-9,
+        "the ruptured 0° elements cover y ∈ [0, {covered}] mm of the ligament [0, {ligament}] mm"
+    );
+
+    // Energy.
+    for (k, r) in rows.iter().enumerate() {
+        assert!(
+            r.energy_balance_error <= 0.01,
+            "row {k}: balance {}",
+            r.energy_balance_error
+        );
+        assert!(r.dynamic_release_mj >= -1e-12 * r.external_work_mj.abs(), "row {k}");
+        if k > 0 {
+            assert!(rows[k - 1].dynamic_release_mj <= r.dynamic_release_mj + 1e-12 * r.external_work_mj);
+        }
+    }
+    assert!(last.rupture_energy_mj > 0.0);
+
+    // Without the rupture step, the same peak and an unstable rupture.
+    let mut bare = c.clone();
+    bare.solver.relaxation_steps = 0;
+    let o2 = run_case(&bare, &RunOptions::in_memory(1), |_| {}).expect("run");
+    let rows2 = &o2.world.resource::<History>().rows;
+    println!("without the rupture step: {:?}", o2.termination);
+    let Termination::UnstableRupture { at_mm, ruptures, .. } = o2.termination else {
+        panic!("without relaxation the run ended {:?}", o2.termination)
+    };
+    assert!(ruptures > 0);
+    assert_eq!(at_mm, u_peak, "the unstable rupture starts from the peak");
+    assert_eq!(rows2.len(), ipk + 1);
+    assert_eq!(rows2[ipk].nominal_stress_mpa, peak);
+}
