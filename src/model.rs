@@ -427,6 +427,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
     world.insert_resource(crate::systems::solve::BestIterate::default());
     world.insert_resource(crate::pipeline::RelaxationSteps::default());
     world.insert_resource(crate::pipeline::RuptureSteps::default());
+    world.insert_resource(crate::resources::AssemblyOrder::default());
     world.insert_resource(crate::pipeline::PathFollowingStats::default());
     world.insert_resource(crate::systems::damage::PendingDamage::default());
 

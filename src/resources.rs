@@ -356,3 +356,31 @@ impl TangentMode {
         }
     }
 }
+
+/// The assembled entities (ply elements, interface elements, cohesive segments) in one stable
+/// order, by (kind, ply or interface index, quad), rebuilt with the pattern at each dof topology.
+///
+/// Every floating-point sum over these entities (the scatter into the global system, the energy
+/// ledger, the fibre-rupture shares) runs in this order. The ECS's own query order follows its
+/// archetypes, whose order depends on the history of every archetype and resource created, and
+/// so changed with unrelated things, such as whether the Rerun recording is written (measured: a
+/// 16th-digit difference after the first crack insertion, because the two new archetypes of cut
+/// elements and segments were visited in the other order).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct AssemblyOrder {
+    /// The entities, sorted by key.
+    pub entities: Vec<bevy_ecs::entity::Entity>,
+}
+
+impl AssemblyOrder {
+    /// Σ f(energy state) over the assembled entities, in the stable order.
+    pub fn sum_energy(world: &bevy_ecs::world::World, f: impl Fn(&crate::components::EnergyState) -> f64) -> f64 {
+        world
+            .resource::<AssemblyOrder>()
+            .entities
+            .iter()
+            .filter_map(|&e| world.get::<crate::components::EnergyState>(e))
+            .map(f)
+            .sum()
+    }
+}

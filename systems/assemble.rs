@@ -8,26 +8,51 @@ use crate::assembly::SparsePattern;
 use crate::components::*;
 use crate::element::{crack_segment, interface_kernel, quad4_ply, InterfaceLaw};
 use crate::resources::{
-    CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, StageTimers, TangentMode,
+    AssemblyOrder, CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, StageTimers,
+    TangentMode,
 };
 use crate::solver::LinearSolver;
 
 /// Rebuilds the pattern, the scatter slots and the symbolic factorization when the dof topology
 /// changed (at start-up and after augmentation only).
+#[allow(clippy::type_complexity)]
 pub fn rebuild_pattern(
     dofs: Res<Dofs>,
     mut sys: ResMut<GlobalSystem>,
     mut timers: ResMut<StageTimers>,
-    mut q: Query<(&ElementDofs, &mut ScatterSlots)>,
+    mut order: ResMut<AssemblyOrder>,
+    mut q: Query<(
+        Entity,
+        &ElementDofs,
+        &mut ScatterSlots,
+        Option<&PlyElement>,
+        Option<&InterfaceElement>,
+        Option<&CohesiveSegment>,
+    )>,
+    cut: Query<&PlyElement>,
 ) {
     if sys.built_for == dofs.topology {
         return;
     }
     let t0 = std::time::Instant::now();
-    let pattern = SparsePattern::build(&dofs.map, q.iter().map(|(d, _)| d.0.as_slice()));
-    for (d, mut s) in q.iter_mut() {
+    let pattern = SparsePattern::build(&dofs.map, q.iter().map(|(_, d, ..)| d.0.as_slice()));
+    let mut keyed: Vec<((u8, usize, usize), Entity)> = Vec::with_capacity(order.entities.len() + 64);
+    for (e, d, mut s, pe, ie, seg) in q.iter_mut() {
         pattern.slots(&dofs.map, &d.0, &mut s.0);
+        let key = match (pe, ie, seg) {
+            (Some(p), ..) => (0, p.ply_index, p.quad),
+            (_, Some(i), _) => (1, i.index, i.quad),
+            (_, _, Some(sg)) => (
+                2,
+                sg.ply_index,
+                cut.get(sg.element).map(|p| p.quad).unwrap_or(usize::MAX),
+            ),
+            _ => (3, 0, 0),
+        };
+        keyed.push((key, e));
     }
+    keyed.sort_unstable_by_key(|k| (k.0, k.1.to_bits()));
+    order.entities = keyed.into_iter().map(|k| k.1).collect();
     let sys = &mut *sys;
     sys.values = vec![0.0; pattern.nnz()];
     sys.force = vec![0.0; dofs.map.n_dofs];
@@ -209,11 +234,13 @@ pub fn assemble_interfaces(
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
-/// Scatters all local systems into the global values and forces, serially in query order.
+/// Scatters all local systems into the global values and forces, serially in the stable
+/// [`AssemblyOrder`].
 pub fn scatter_global(
     dofs: Res<Dofs>,
     mut sys: ResMut<GlobalSystem>,
     mut timers: ResMut<StageTimers>,
+    order: Res<AssemblyOrder>,
     q: Query<(&ElementDofs, &ScatterSlots, &LocalSystem)>,
 ) {
     let t0 = std::time::Instant::now();
@@ -233,7 +260,7 @@ pub fn scatter_global(
             sys.u_hat[d] = f;
         }
     }
-    for (d, s, l) in q.iter() {
+    for (d, s, l) in order.entities.iter().filter_map(|&e| q.get(e).ok()) {
         if border {
             crate::assembly::scatter_border(
                 &dofs.map,

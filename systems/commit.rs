@@ -18,6 +18,7 @@ pub fn commit_state(
     mut interfaces: Query<&mut InterfacePoints>,
     mut segments: Query<&mut crate::components::SegmentPoints>,
     energies: Query<&crate::components::EnergyState>,
+    order: Res<crate::resources::AssemblyOrder>,
 ) {
     for mut sp in segments.iter_mut() {
         let sp = &mut *sp;
@@ -36,7 +37,12 @@ pub fn commit_state(
     dofs.du_prescribed.fill(0.0);
     load.committed = load.applied;
     load.committed_force = crate::systems::solve::conjugate_load(dofs, &sys.force);
-    load.committed_dissipation = energies.iter().map(|e| e.dissipated).sum();
+    load.committed_dissipation = order
+        .entities
+        .iter()
+        .filter_map(|&e| energies.get(e).ok())
+        .map(|e| e.dissipated)
+        .sum();
     load.increment += 1;
     history.peak_stress = history.peak_stress.max(measures.nominal_stress_mpa);
     history.rows.push(measures.clone());

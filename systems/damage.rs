@@ -69,6 +69,9 @@ pub fn check_fibre_rupture(
     )>,
 ) {
     let nodes = &mesh.mesh.nodes;
+    // New ruptures are listed by (ply, quad), not in query order: the release is shared among
+    // them by a sum over this list.
+    let mut new: Vec<(usize, usize, Entity)> = Vec::new();
     for (e, el, avg, mut ip, mut fr) in q.iter_mut() {
         let Ok((ply, p)) = plies.get(el.ply) else {
             continue;
@@ -99,9 +102,11 @@ pub fn check_fibre_rupture(
         }
         fr.ruptured = true;
         fr.dissipated_mj = released;
-        pending.ruptured.push(e);
+        new.push((el.ply_index, el.quad, e));
         changed.0 = true;
     }
+    new.sort_unstable_by_key(|r| (r.0, r.1));
+    pending.ruptured.extend(new.into_iter().map(|r| r.2));
 }
 
 /// Undoes the damage of a rejected attempt (called by the load stepper before a cut-back).

@@ -54,6 +54,7 @@ pub fn measure_response(
     info: Res<RunInfo>,
     models: Res<crate::resources::InterfaceModels>,
     mut m: ResMut<Measures>,
+    order: Res<crate::resources::AssemblyOrder>,
     plies: Query<(
         &PlyElement,
         &PlyIntegration,
@@ -87,7 +88,7 @@ pub fn measure_response(
     let (mut stored, mut plastic, mut ex, mut ey, mut vol) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let nodes = &mesh.mesh.nodes;
     let (mut rupture_energy, mut ruptures) = (0.0, 0usize);
-    for (el, ip, e, fr, _) in plies.iter() {
+    for (el, ip, e, fr, _) in order.entities.iter().filter_map(|&e| plies.get(e).ok()) {
         stored += e.stored;
         plastic += e.dissipated;
         if fr.ruptured {
@@ -104,7 +105,7 @@ pub fn measure_response(
         }
     }
     let (mut delam, mut area_failed, mut area_process) = (0.0, 0.0, 0.0);
-    for (ie, ip, e) in interfaces.iter() {
+    for (ie, ip, e) in order.entities.iter().filter_map(|&e| interfaces.get(e).ok()) {
         stored += e.stored;
         delam += e.dissipated;
         let xy = ie.nodes.map(|n| nodes[n]);
@@ -197,11 +198,23 @@ pub fn crack_measures(world: &mut World) -> CrackMeasures {
     let mut m = CrackMeasures::default();
     let tip = mesh.mesh.sets.notch_tip;
     let y_tip = tip.map(|t| mesh.mesh.nodes[t][1]);
+    // Cracks by (ply, smallest cut quad) and segments by the stable assembly order, so that the
+    // sums below do not depend on the ECS's archetype order.
     let mut q = world.query::<(Entity, &CrackInstance)>();
-    let cracks: Vec<(Entity, CrackInstance)> = q.iter(world).map(|(e, c)| (e, c.clone())).collect();
+    let mut cracks: Vec<(Entity, CrackInstance)> = q.iter(world).map(|(e, c)| (e, c.clone())).collect();
+    cracks.sort_by_key(|(_, c)| (c.ply_index, c.quads.iter().copied().min().unwrap_or(usize::MAX)));
     m.cracks = cracks.len();
-    let mut seg_q = world.query::<(&CohesiveSegment, &SegmentPoints)>();
-    let segs: Vec<(CohesiveSegment, SegmentPoints)> = seg_q.iter(world).map(|(a, b)| (a.clone(), b.clone())).collect();
+    let segs: Vec<(CohesiveSegment, SegmentPoints)> = world
+        .resource::<crate::resources::AssemblyOrder>()
+        .entities
+        .iter()
+        .filter_map(|&e| {
+            Some((
+                world.get::<CohesiveSegment>(e)?.clone(),
+                world.get::<SegmentPoints>(e)?.clone(),
+            ))
+        })
+        .collect();
     m.cut_elements = segs.len();
     let split = tip.and_then(|t| {
         cracks
@@ -267,8 +280,12 @@ pub fn crack_measures(world: &mut World) -> CrackMeasures {
     if let (Some(yt), true) = (y_tip, m.split_length > 0.0) {
         let h = case.mesh.element_size;
         let mut cols: BTreeMap<i64, f64> = BTreeMap::new();
-        let mut iq = world.query::<(&InterfaceElement, &InterfacePoints)>();
-        for (ie, ip) in iq.iter(world) {
+        let order = world.resource::<crate::resources::AssemblyOrder>();
+        let ifaces = order
+            .entities
+            .iter()
+            .filter_map(|&e| Some((world.get::<InterfaceElement>(e)?, world.get::<InterfacePoints>(e)?)));
+        for (ie, ip) in ifaces {
             let xy = ie.nodes.map(|n| mesh.mesh.nodes[n]);
             for (pt, st) in ip.points.iter().zip(&ip.trial) {
                 if !st.failed {
@@ -302,15 +319,17 @@ pub fn measure_cracks(world: &mut World) {
     let cm = crack_measures(world);
     let (mut crack_energy, mut crack_stored) = (0.0, 0.0);
     let mut viscous = 0.0;
-    let mut q = world.query::<(&CohesiveSegment, &EnergyState)>();
-    for (_, e) in q.iter(world) {
-        crack_energy += e.dissipated;
-        crack_stored += e.stored;
-        viscous += e.viscous;
-    }
-    let mut qi = world.query::<(&InterfaceElement, &EnergyState)>();
-    for (_, e) in qi.iter(world) {
-        viscous += e.viscous;
+    for &ent in &world.resource::<crate::resources::AssemblyOrder>().entities {
+        let Some(e) = world.get::<EnergyState>(ent) else {
+            continue;
+        };
+        if world.get::<CohesiveSegment>(ent).is_some() {
+            crack_energy += e.dissipated;
+            crack_stored += e.stored;
+            viscous += e.viscous;
+        } else if world.get::<InterfaceElement>(ent).is_some() {
+            viscous += e.viscous;
+        }
     }
     // The gap W − U − D carried from the last increment, and the dynamic release so far.
     let (gap_before, release_before) = world

@@ -251,8 +251,8 @@ pub fn solve_equilibrium(world: &mut World) {
                 // Fibre ruptures count with their booked release (after the first rupture of the
                 // DNT the constraint found that root: measured, the specimen unloaded to 10 MPa).
                 let l = *world.resource::<crate::resources::LoadState>();
-                let mut q = world.query::<&crate::components::EnergyState>();
-                let mut booked = q.iter(world).map(|e| e.dissipated).sum::<f64>() - l.committed_dissipation;
+                let mut booked =
+                    crate::resources::AssemblyOrder::sum_energy(world, |e| e.dissipated) - l.committed_dissipation;
                 let ruptured = world
                     .resource::<crate::systems::damage::PendingDamage>()
                     .ruptured
@@ -363,8 +363,7 @@ fn restore_trials(world: &mut World, t: &Trials) {
 
 /// Stored plus dissipated energy of every assembled entity (mJ), rupture releases excluded.
 fn mechanical_energy(world: &mut World) -> f64 {
-    let mut q = world.query::<&crate::components::EnergyState>();
-    q.iter(world).map(|e| e.stored + e.dissipated).sum()
+    crate::resources::AssemblyOrder::sum_energy(world, |e| e.stored + e.dissipated)
 }
 
 /// Fibre rupture happens at fixed displacement: the energy the structure releases while it
