@@ -312,12 +312,8 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
     let du_max = du0 * case.load.max_increment_factor;
     let mut du = du0;
     // Relaxation (solver.relaxation_steps > 0 with viscosity): pseudo-time steps at fixed U.
-    let mut relaxing = false;
+    let mut relax: Option<Relaxation> = None;
     let mut relax_steps = 0usize;
-    // Pseudo-time step of relaxation, as a fraction of ΔU_min/U_max, and the displacement the
-    // next relaxation step first adds (ΔU_min after a failed rupture step, else 0).
-    let mut relax_dt = 1.0f64;
-    let mut push = 0.0f64;
     // Dissipation control (solver.path_following = "dissipation"): τ once switched.
     let mut tau: Option<f64> = None;
     let mut tau0 = 0.0;
@@ -325,7 +321,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         if INTERRUPTED.load(Ordering::SeqCst) {
             return Termination::Interrupted;
         }
-        if relaxing {
+        if let Some(Relaxation { dt: relax_dt, push }) = relax {
             // Hold U (after a push of `push`, the rupture step) and advance pseudo-time by
             // dt·ΔU_min/U_max: the viscous regularisation lets an unstable crack or rupture cascade
             // advance gradually, and the load drops at fixed displacement. A failed step halves
@@ -350,7 +346,8 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
             match result {
                 Err(eq) => {
-                    relax_dt *= 0.5;
+                    let relax_dt = relax_dt * 0.5;
+                    relax = Some(Relaxation { dt: relax_dt, push });
                     if relax_dt < MIN_RELAXATION_DT * (1.0 - 1e-12) {
                         if eq.ruptures_at_failure > 0 {
                             return unstable_rupture(world, &eq);
@@ -374,14 +371,16 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 }
             }
             let pushed = push > 0.0;
-            push = 0.0;
-            relax_dt = (relax_dt * 2.0).min(1.0);
+            relax = Some(Relaxation {
+                dt: (relax_dt * 2.0).min(1.0),
+                push: 0.0,
+            });
             relax_steps += 1;
             let eq = world.resource::<Equilibrium>().clone();
             let f_after = last_reaction_force(world);
             // Quiet (no insertion round, load steady to 0.1 %): resume loading at the smallest step.
             if !pushed && eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
-                relaxing = false;
+                relax = None;
                 du = du_min;
                 if let Some(t) = tau.as_mut() {
                     *t = tau0 / 16.0;
@@ -447,13 +446,9 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                             tau0 / 64.0,
                             eq.failure.as_deref().unwrap_or_default()
                         );
-                        match after_smallest_step(world, &case, &eq, message) {
-                            Some(end) => return end,
-                            None => {
-                                (relaxing, relax_dt) = (true, 1.0);
-                                push = if eq.ruptures_at_failure > 0 { du_min } else { 0.0 };
-                                continue;
-                            }
+                        match after_smallest_step(world, &case, &eq, message, du_min) {
+                            Ok(r) => relax = Some(r),
+                            Err(end) => return end,
                         }
                     }
                 }
@@ -493,13 +488,9 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 du *= 0.5;
                 if du < du_min * (1.0 - 1e-12) {
                     let message = eq.failure.clone().unwrap_or_default();
-                    match after_smallest_step(world, &case, &eq, message) {
-                        Some(end) => return end,
-                        None => {
-                            (relaxing, relax_dt) = (true, 1.0);
-                            push = if eq.ruptures_at_failure > 0 { du_min } else { 0.0 };
-                            continue;
-                        }
+                    match after_smallest_step(world, &case, &eq, message, du_min) {
+                        Ok(r) => relax = Some(r),
+                        Err(end) => return end,
                     }
                 }
             }
@@ -517,18 +508,33 @@ fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -
     tau0
 }
 
+/// Relaxation at fixed U in progress: the pseudo-time step `dt` as a fraction of ΔU_min/U_max,
+/// and the displacement the next step first adds (`push`: ΔU_min for the rupture step, else 0).
+#[derive(Clone, Copy, Debug)]
+struct Relaxation {
+    dt: f64,
+    push: f64,
+}
+
 /// What follows a failed attempt at the smallest step: relaxation at fixed U when it is
-/// configured (`None`; after an attempt that ruptured fibres, it starts with the rupture step, a
-/// viscous displacement step of ΔU_min), else the end: as an unstable rupture if the attempt
-/// ruptured fibres, without convergence otherwise (with `message`).
-fn after_smallest_step(world: &World, case: &CaseConfig, eq: &Equilibrium, message: String) -> Option<Termination> {
+/// configured (after an attempt that ruptured fibres it starts with the rupture step, a viscous
+/// displacement step of `du_min`), else the end: as an unstable rupture if the attempt ruptured
+/// fibres, without convergence otherwise (with `message`).
+fn after_smallest_step(
+    world: &World,
+    case: &CaseConfig,
+    eq: &Equilibrium,
+    message: String,
+    du_min: f64,
+) -> Result<Relaxation, Termination> {
     if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
-        return None;
+        let push = if eq.ruptures_at_failure > 0 { du_min } else { 0.0 };
+        return Ok(Relaxation { dt: 1.0, push });
     }
     if eq.ruptures_at_failure > 0 {
-        return Some(unstable_rupture(world, eq));
+        return Err(unstable_rupture(world, eq));
     }
-    Some(Termination::NoConvergence(message))
+    Err(Termination::NoConvergence(message))
 }
 
 /// The end of a run whose smallest step fails in a fibre-rupture cascade.

@@ -190,21 +190,15 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         threads: info.threads,
         max_energy_balance_error: h.rows.iter().map(|r| r.energy_balance_error).fold(0.0, f64::max),
         dynamic_release_mj: h.rows.last().map_or(0.0, |r| r.dynamic_release_mj),
-        dynamic_release_share_of_work: h.rows.last().map_or(0.0, |r| {
-            if r.external_work_mj > 0.0 {
-                r.dynamic_release_mj / r.external_work_mj
-            } else {
-                0.0
-            }
-        }),
+        dynamic_release_share_of_work: h
+            .rows
+            .last()
+            .map_or(0.0, |r| share(r.dynamic_release_mj, r.external_work_mj)),
         viscous_energy_mj: h.rows.last().map_or(0.0, |r| r.viscous_energy_mj),
-        viscous_share_of_dissipation: h.rows.last().map_or(0.0, |r| {
-            if r.dissipated_energy_mj > 0.0 {
-                r.viscous_energy_mj / r.dissipated_energy_mj
-            } else {
-                0.0
-            }
-        }),
+        viscous_share_of_dissipation: h
+            .rows
+            .last()
+            .map_or(0.0, |r| share(r.viscous_energy_mj, r.dissipated_energy_mj)),
         newton_iterations: h.rows.iter().map(|r| r.newton_iterations).sum(),
         symbolic_analyses: sys.counters.symbolic_analyses,
         numeric_factorizations: sys.counters.numeric_factorizations,
@@ -299,4 +293,13 @@ pub fn run_case_with(
         termination,
         world,
     })
+}
+
+/// `part / whole`, or 0 when `whole` is not positive.
+fn share(part: f64, whole: f64) -> f64 {
+    if whole > 0.0 {
+        part / whole
+    } else {
+        0.0
+    }
 }
