@@ -317,8 +317,6 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
     // Dissipation control (solver.path_following = "dissipation"): τ once switched.
     let mut tau: Option<f64> = None;
     let mut tau0 = 0.0;
-    // Consecutive failed loading attempts from the same state with fibres rupturing.
-    let mut rupture_failures = 0usize;
     loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
             return Termination::Interrupted;
@@ -420,7 +418,6 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             match result {
                 Ok(drop) => {
                     note_dissipation_step(world, t, fell_back);
-                    rupture_failures = 0;
                     if drop {
                         return Termination::LoadDrop;
                     }
@@ -443,10 +440,6 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                     let t = t * 0.5;
                     tau = Some(t);
                     du = (du * 0.5).max(du_min);
-                    if rupture_step_now(&case, &eq, &mut rupture_failures) {
-                        relax = Some(Relaxation { dt: 1.0, push: du_min });
-                        continue;
-                    }
                     if t < tau0 / 64.0 * (1.0 - 1e-12) {
                         let message = format!(
                             "dissipation control at the smallest step τ = {:.3e} mJ: {}",
@@ -479,7 +472,6 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         match attempt_increment(world, "displacement", &case, &mut on_increment) {
             Ok(true) => return Termination::LoadDrop,
             Ok(false) => {
-                rupture_failures = 0;
                 if easy_increment(world, &case) {
                     du = (du * 1.5).min(du_max);
                 }
@@ -494,10 +486,6 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                     continue;
                 }
                 du *= 0.5;
-                if rupture_step_now(&case, &eq, &mut rupture_failures) {
-                    relax = Some(Relaxation { dt: 1.0, push: du_min });
-                    continue;
-                }
                 if du < du_min * (1.0 - 1e-12) {
                     let message = eq.failure.clone().unwrap_or_default();
                     match after_smallest_step(world, &case, &eq, message, du_min) {
@@ -526,31 +514,6 @@ fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -
 struct Relaxation {
     dt: f64,
     push: f64,
-}
-
-/// Whether a failed loading attempt goes straight to the rupture step instead of a further
-/// cut-back: when relaxation is configured and this is the second consecutive attempt from the
-/// same state that failed with fibres rupturing (`count` counts them; the caller resets it when
-/// an attempt converges).
-///
-/// One such failure may be a step too large for a local, stable rupture (a cut-back then
-/// converges with the ruptured elements). When the cut-back fails with ruptures too, the
-/// attempt is in the cascade (each damage round ruptures more elements and Newton loses the
-/// path): past the limit point of the load, where still smaller steps only creep up to the same
-/// peak. On the DNT baseline those cut-backs took 9 attempts and 3 100 Newton iterations, a
-/// quarter of the run, and raised the peak by 0.2 MPa. The peak is then resolved to the
-/// second-smallest failed step.
-fn rupture_step_now(case: &CaseConfig, eq: &Equilibrium, count: &mut usize) -> bool {
-    if eq.ruptures_at_failure == 0 {
-        *count = 0;
-        return false;
-    }
-    *count += 1;
-    let now = case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 && *count >= 2;
-    if now {
-        *count = 0;
-    }
-    now
 }
 
 /// What follows a failed attempt at the smallest step: relaxation at fixed U when it is

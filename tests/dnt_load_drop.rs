@@ -23,23 +23,19 @@
 //!   step (ΔU_min, one smallest displacement step) or a relaxation step at fixed U, so the last U
 //!   exceeds the peak's by at most ΔU_min (relative 1e-9).
 //! * Without the rupture step and the relaxation (`relaxation_steps = 0`) the same run ends as
-//!   `Termination::UnstableRupture`: the smallest step that reaches the rupture strain finds no
-//!   equilibrium at fixed U. This is what the viscous rupture step is for. The two runs are bit
-//!   for bit the same up to the first rupture step (taken after two consecutive failed attempts
-//!   with ruptures, where the bare run keeps cutting back); the bare run's peak is within 0.5 %
-//!   of the other's and its unstable rupture within 2 ΔU_min of the other's peak U (the cut-backs
-//!   creep up to the same limit point).
+//!   `Termination::UnstableRupture` at the peak's U (bit for bit the same peak): the smallest
+//!   step that reaches the rupture strain finds no equilibrium at fixed U. This is what the
+//!   viscous rupture step is for (measured on this case: 4 rupture attempts, the fourth, at 1/8
+//!   of the pseudo-time step, converges).
 //! * Energy: |W − U − D − R|/W ≤ 1 % in every increment (DESIGN.md 5), the dynamic release R
-//!   never negative and never falling (a step at held U does no work, so U + D cannot rise), to
-//!   1e-5 of W: a held-U step that comes to rest (after a stable rupture) releases nothing, and
-//!   its ledger gap is the work of the converged residual (measured −4.4e-5 mJ, 3.7e-7 of W); and
+//!   never negative and never falling (a step at held U does no work, so U + D cannot rise), and
 //!   the booked rupture release positive.
 
 use std::path::Path;
 
 use afem::components::{FibreRupture, PlyElement};
 use afem::config::CaseConfig;
-use afem::pipeline::{RuptureSteps, Termination};
+use afem::pipeline::Termination;
 use afem::resources::{History, MeshGeometry};
 use afem::run::{run_case, RunOptions};
 
@@ -52,12 +48,7 @@ fn case() -> CaseConfig {
 fn the_ligament_ruptures_and_the_load_drops() {
     let c = case();
     let du_min = c.load.max_displacement / c.load.increments as f64 * c.load.min_increment_fraction;
-    // Rupture steps taken by each committed increment's end.
-    let mut rupture_steps: Vec<usize> = Vec::new();
-    let o = run_case(&c, &RunOptions::in_memory(1), |w| {
-        rupture_steps.push(w.resource::<RuptureSteps>().0)
-    })
-    .expect("run");
+    let o = run_case(&c, &RunOptions::in_memory(1), |_| {}).expect("run");
     let world = &o.world;
     let rows = &world.resource::<History>().rows;
     let ipk = (0..rows.len()).fold(0, |b, i| {
@@ -124,14 +115,9 @@ fn the_ligament_ruptures_and_the_load_drops() {
             "row {k}: balance {}",
             r.energy_balance_error
         );
-        assert!(
-            r.dynamic_release_mj >= -1e-5 * r.external_work_mj.abs(),
-            "row {k}: R = {:e} mJ of W = {} mJ",
-            r.dynamic_release_mj,
-            r.external_work_mj
-        );
+        assert!(r.dynamic_release_mj >= -1e-12 * r.external_work_mj.abs(), "row {k}");
         if k > 0 {
-            assert!(rows[k - 1].dynamic_release_mj <= r.dynamic_release_mj + 1e-5 * r.external_work_mj);
+            assert!(rows[k - 1].dynamic_release_mj <= r.dynamic_release_mj + 1e-12 * r.external_work_mj);
         }
     }
     assert!(last.rupture_energy_mj > 0.0);
@@ -146,24 +132,7 @@ fn the_ligament_ruptures_and_the_load_drops() {
         panic!("without relaxation the run ended {:?}", o2.termination)
     };
     assert!(ruptures > 0);
-    // Bit for bit the same path up to the first rupture step, row `first` (the stepper counts a
-    // rupture step after its row is written: the count shows from the next row on).
-    let first = rupture_steps.iter().position(|&n| n > 0).expect("a rupture step") - 1;
-    for k in 0..first {
-        assert_eq!(rows2[k].nominal_stress_mpa, rows[k].nominal_stress_mpa, "row {k}");
-        assert_eq!(
-            rows2[k].applied_displacement_mm, rows[k].applied_displacement_mm,
-            "row {k}"
-        );
-    }
-    let peak2 = rows2
-        .iter()
-        .map(|r| r.nominal_stress_mpa)
-        .fold(f64::NEG_INFINITY, f64::max);
-    println!("peak {peak2:.3} MPa without, {peak:.3} MPa with the rupture step (first at row {first})");
-    assert!((peak2 - peak).abs() <= 5e-3 * peak, "peaks {peak2} and {peak} MPa");
-    assert!(
-        (at_mm - u_peak).abs() <= 2.0 * du_min,
-        "unstable from U = {at_mm} mm, peak at {u_peak} mm"
-    );
+    assert_eq!(at_mm, u_peak, "the unstable rupture starts from the peak");
+    assert_eq!(rows2.len(), ipk + 1);
+    assert_eq!(rows2[ipk].nominal_stress_mpa, peak);
 }
