@@ -421,6 +421,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
     });
     world.insert_resource(CsvSink::default());
     world.insert_resource(crate::output::PatternSink::default());
+    world.insert_resource(crate::output::RuptureSink::default());
     world.insert_resource(crate::systems::solve::DamageChanged(false));
     world.insert_resource(crate::systems::solve::LastResidual(0.0, 0.0));
     world.insert_resource(crate::systems::solve::StalledIncrements(0));

@@ -201,3 +201,33 @@ impl LineFile for PatternFile {
 
 /// The crack-pattern sink (see [`PatternFile`]).
 pub type PatternSink = LineSink<PatternFile>;
+
+/// The columns of `ruptures.csv`, in order.
+pub const RUPTURE_COLUMNS: [&str; 7] = [
+    "increment",
+    "ply",
+    "quad",
+    "x_mm",
+    "y_mm",
+    "fibre_strain",
+    "released_mj",
+];
+
+/// `ruptures.csv`: one flushed row per ply element whose fibres ruptured in a converged increment
+/// (DESIGN.md 3.5; columns [`RUPTURE_COLUMNS`]), in the order the damage rounds of the increment
+/// found them (by ply and quad within a round):
+/// the `history.csv` increment, the ply index and mesh quad, the element's area centroid, the
+/// element-averaged fibre strain ε11 that triggered the rupture, and the release booked for it
+/// as rupture dissipation (their sum is `rupture_energy_mj`). Ruptures of rolled-back attempts are
+/// not listed. For finding where the ligament starts to fail.
+pub struct RuptureFile;
+
+impl LineFile for RuptureFile {
+    const NAME: &'static str = "ruptures.csv";
+    fn header() -> Option<String> {
+        Some(RUPTURE_COLUMNS.join(","))
+    }
+}
+
+/// The rupture sink (see [`RuptureFile`]).
+pub type RuptureSink = LineSink<RuptureFile>;

@@ -10,7 +10,7 @@
 //!   Stage::Equilibrium   solve_equilibrium ──runs──▶ NewtonStage::Evaluate  assemble_plies, assemble_segments, assemble_interfaces
 //!   Stage::Measure       measure_response            NewtonStage::Scatter   scatter_global
 //!   Stage::Commit        commit_state    (if converged)
-//!   Stage::Log           log_history, log_crack_pattern, log_rerun (if converged)
+//!   Stage::Log           log_history, log_crack_pattern, log_ruptures, log_rerun (if converged)
 //!                                                  DamageRound schedule (after each equilibrium)
 //!                                                    DamageStage::EvaluateStress  evaluate_stress
 //!                                                    DamageStage::FibreRupture    check_fibre_rupture
@@ -109,6 +109,7 @@ pub fn add_schedules(world: &mut World) {
         (
             systems::output::log_history,
             systems::output::log_crack_pattern,
+            systems::output::log_ruptures,
             systems::output::log_rerun,
         )
             .chain()
@@ -646,6 +647,7 @@ mod tests {
         *world.get_mut::<crate::components::FibreRupture>(e).unwrap() = crate::components::FibreRupture {
             ruptured: true,
             dissipated_mj: 1.0,
+            ..Default::default()
         };
         world.resource_mut::<systems::damage::PendingDamage>().ruptured.push(e);
         // ... then a cut of the same element in round k + 1 saves its state.

@@ -272,6 +272,8 @@ pub fn run_case_with(
         world.insert_resource(patterns);
         let attempts = crate::output::AttemptSink::create(dir).map_err(|e| out_err(&dir.join("attempts.csv"), e))?;
         world.insert_resource(attempts);
+        let ruptures = crate::output::RuptureSink::create(dir).map_err(|e| out_err(&dir.join("ruptures.csv"), e))?;
+        world.insert_resource(ruptures);
         #[cfg(feature = "rerun")]
         if opts.rerun && case.output.rerun {
             let path = dir.join(format!("{}.rrd", case.name));

@@ -57,6 +57,7 @@ pub struct PendingDamage {
 /// as rupture dissipation. Sets [`DamageChanged`] so the load level is re-equilibrated.
 pub fn check_fibre_rupture(
     mesh: Res<crate::resources::MeshGeometry>,
+    load: Res<crate::resources::LoadState>,
     plies: Query<(&crate::components::Ply, &PlyParams)>,
     mut pending: ResMut<PendingDamage>,
     mut changed: ResMut<DamageChanged>,
@@ -102,10 +103,18 @@ pub fn check_fibre_rupture(
         }
         fr.ruptured = true;
         fr.dissipated_mj = released;
+        fr.increment = load.increment + 1;
+        fr.strain = avg.strain_local[0];
         new.push((el.ply_index, el.quad, e));
         changed.0 = true;
     }
     new.sort_unstable_by_key(|r| (r.0, r.1));
+    let base = pending.ruptured.len();
+    for (k, r) in new.iter().enumerate() {
+        if let Ok((.., mut fr)) = q.get_mut(r.2) {
+            fr.sequence = base + k;
+        }
+    }
     pending.ruptured.extend(new.into_iter().map(|r| r.2));
 }
 

@@ -110,6 +110,35 @@ pub fn log_crack_pattern(
     t.output += t0.elapsed().as_secs_f64();
 }
 
+/// Appends the fibre ruptures of the committed increment to `ruptures.csv` (see
+/// [`crate::output::RuptureFile`]), when the file is open.
+pub fn log_ruptures(
+    m: Res<Measures>,
+    mesh: Res<crate::resources::MeshGeometry>,
+    mut sink: ResMut<crate::output::RuptureSink>,
+    mut t: ResMut<StageTimers>,
+    elements: Query<(&crate::components::PlyElement, &crate::components::FibreRupture)>,
+) {
+    if sink.file.is_none() {
+        return;
+    }
+    let t0 = std::time::Instant::now();
+    let mut rows: Vec<(usize, usize, usize, f64, f64)> = elements
+        .iter()
+        .filter(|(_, fr)| fr.ruptured && fr.increment == m.increment)
+        .map(|(el, fr)| (fr.sequence, el.ply_index, el.quad, fr.strain, fr.dissipated_mj))
+        .collect();
+    rows.sort_unstable_by_key(|r| (r.0, r.1, r.2));
+    for (_, ply, quad, strain, released) in rows {
+        let c = mesh.mesh.centroid(quad);
+        sink.write_line(&format!(
+            "{},{ply},{quad},{:.6},{:.6},{strain:e},{released:e}",
+            m.increment, c[0], c[1]
+        ));
+    }
+    t.output += t0.elapsed().as_secs_f64();
+}
+
 /// Logs the increment to the Rerun recording, when one is open.
 #[cfg(feature = "rerun")]
 pub fn log_rerun(world: &mut World) {

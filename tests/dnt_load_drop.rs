@@ -27,6 +27,10 @@
 //!   step that reaches the rupture strain finds no equilibrium at fixed U. This is what the
 //!   viscous rupture step is for (measured on this case: 4 rupture attempts, the fourth, at 1/8
 //!   of the pseudo-time step, converges).
+//! * `ruptures.csv` (the output file) against the ECS state: the ruptured elements of the
+//!   `FibreRupture` components, each listed once, in the increment whose `fibre_ruptures` count
+//!   (history.csv) includes it, with a triggering fibre strain above εf = 3.5 % (DESIGN.md 3.5),
+//!   the releases summing to the booked `rupture_energy_mj` (relative 1e-9).
 //! * Energy: |W − U − D − R|/W ≤ 1 % in every increment (DESIGN.md 5), the dynamic release R
 //!   never negative and never falling (a step at held U does no work, so U + D cannot rise), and
 //!   the booked rupture release positive.
@@ -48,7 +52,13 @@ fn case() -> CaseConfig {
 fn the_ligament_ruptures_and_the_load_drops() {
     let c = case();
     let du_min = c.load.max_displacement / c.load.increments as f64 * c.load.min_increment_fraction;
-    let o = run_case(&c, &RunOptions::in_memory(1), |_| {}).expect("run");
+    let dir = std::env::temp_dir().join(format!("afem_dnt_load_drop_{}", std::process::id()));
+    let opts = RunOptions {
+        out_dir: Some(dir.clone()),
+        threads: 1,
+        rerun: false,
+    };
+    let o = run_case(&c, &opts, |_| {}).expect("run");
     let world = &o.world;
     let rows = &world.resource::<History>().rows;
     let ipk = (0..rows.len()).fold(0, |b, i| {
@@ -107,6 +117,62 @@ fn the_ligament_ruptures_and_the_load_drops() {
         covered >= ligament - 1e-9,
         "the ruptured 0° elements cover y ∈ [0, {covered}] mm of the ligament [0, {ligament}] mm"
     );
+
+    // ruptures.csv lists every ruptured element once, in the increment that history.csv counts it
+    // in, with the strain that triggered it (above εf = 3.5 %, DESIGN.md 3.5) and a release that
+    // sums to the booked rupture energy.
+    let text = std::fs::read_to_string(dir.join("ruptures.csv")).expect("ruptures.csv");
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("increment,ply,quad,x_mm,y_mm,fibre_strain,released_mj")
+    );
+    let listed: Vec<(usize, usize, usize, f64, f64, f64, f64)> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |i: usize| f[i].parse::<f64>().expect("number");
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+                num(3),
+                num(4),
+                num(5),
+                num(6),
+            )
+        })
+        .collect();
+    let mut ruptured: Vec<(usize, usize)> = {
+        let mut q = world.try_query::<(&PlyElement, &FibreRupture)>().expect("ply elements");
+        q.iter(world)
+            .filter(|(_, fr)| fr.ruptured)
+            .map(|(el, _)| (el.ply_index, el.quad))
+            .collect()
+    };
+    ruptured.sort_unstable();
+    let mut in_file: Vec<(usize, usize)> = listed.iter().map(|r| (r.1, r.2)).collect();
+    in_file.sort_unstable();
+    assert_eq!(in_file, ruptured, "ruptures.csv against the FibreRupture components");
+    for (k, r) in rows.iter().enumerate() {
+        let n = listed.iter().filter(|l| l.0 <= k + 1).count();
+        assert_eq!(
+            n,
+            r.fibre_ruptures,
+            "row {k}: ruptures listed up to increment {}",
+            k + 1
+        );
+    }
+    for l in &listed {
+        assert!(l.5 > 0.035, "{l:?}: ruptured below the rupture strain");
+    }
+    let released: f64 = listed.iter().map(|l| l.6).sum();
+    assert!(
+        (released - last.rupture_energy_mj).abs() <= 1e-9 * last.rupture_energy_mj,
+        "released {released} mJ against the booked {} mJ",
+        last.rupture_energy_mj
+    );
+    println!("first ruptures: {:?}", &listed[..listed.len().min(3)]);
+    let _ = std::fs::remove_dir_all(&dir);
 
     // Energy.
     for (k, r) in rows.iter().enumerate() {
