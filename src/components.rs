@@ -277,12 +277,6 @@ pub struct FibreRupture {
     pub ruptured: bool,
     /// Elastic energy released at rupture, booked as dissipation (mJ).
     pub dissipated_mj: f64,
-    /// Row of `history.csv` (1-based increment number) of the increment in which the fibres
-    /// ruptured; 0 while intact.
-    pub increment: usize,
     /// Element-averaged fibre strain ε11 that triggered the rupture (-).
     pub strain: f64,
-    /// Position among the ruptures of its increment, in the order the damage rounds found them
-    /// (by (ply, quad) within one round).
-    pub sequence: usize,
 }

@@ -46,5 +46,5 @@ pub fn commit_state(
     load.increment += 1;
     history.peak_stress = history.peak_stress.max(measures.nominal_stress_mpa);
     history.rows.push(measures.clone());
-    pending.ruptured.clear();
+    pending.committed = std::mem::take(&mut pending.ruptured);
 }

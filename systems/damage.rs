@@ -47,8 +47,11 @@ pub fn check_initiation(
 /// written straight into the committed state so that the re-equilibration sees them).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct PendingDamage {
-    /// Ply elements ruptured during the current increment.
+    /// Ply elements ruptured during the current increment, in the order the damage rounds found
+    /// them (by (ply, quad) within a round).
     pub ruptured: Vec<Entity>,
+    /// The list of the increment last committed (for `ruptures.csv`).
+    pub committed: Vec<Entity>,
 }
 
 /// Fibre rupture (DESIGN.md 3.5): a ply element whose element-averaged fibre strain ε11 exceeds
@@ -57,7 +60,6 @@ pub struct PendingDamage {
 /// as rupture dissipation. Sets [`DamageChanged`] so the load level is re-equilibrated.
 pub fn check_fibre_rupture(
     mesh: Res<crate::resources::MeshGeometry>,
-    load: Res<crate::resources::LoadState>,
     plies: Query<(&crate::components::Ply, &PlyParams)>,
     mut pending: ResMut<PendingDamage>,
     mut changed: ResMut<DamageChanged>,
@@ -103,18 +105,11 @@ pub fn check_fibre_rupture(
         }
         fr.ruptured = true;
         fr.dissipated_mj = released;
-        fr.increment = load.increment + 1;
         fr.strain = avg.strain_local[0];
         new.push((el.ply_index, el.quad, e));
         changed.0 = true;
     }
     new.sort_unstable_by_key(|r| (r.0, r.1));
-    let base = pending.ruptured.len();
-    for (k, r) in new.iter().enumerate() {
-        if let Ok((.., mut fr)) = q.get_mut(r.2) {
-            fr.sequence = base + k;
-        }
-    }
     pending.ruptured.extend(new.into_iter().map(|r| r.2));
 }
 

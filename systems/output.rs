@@ -117,23 +117,18 @@ pub fn log_ruptures(
     mesh: Res<crate::resources::MeshGeometry>,
     mut sink: ResMut<crate::output::RuptureSink>,
     mut t: ResMut<StageTimers>,
+    pending: Res<crate::systems::damage::PendingDamage>,
     elements: Query<(&crate::components::PlyElement, &crate::components::FibreRupture)>,
 ) {
     if sink.file.is_none() {
         return;
     }
     let t0 = std::time::Instant::now();
-    let mut rows: Vec<(usize, usize, usize, f64, f64)> = elements
-        .iter()
-        .filter(|(_, fr)| fr.ruptured && fr.increment == m.increment)
-        .map(|(el, fr)| (fr.sequence, el.ply_index, el.quad, fr.strain, fr.dissipated_mj))
-        .collect();
-    rows.sort_unstable_by_key(|r| (r.0, r.1, r.2));
-    for (_, ply, quad, strain, released) in rows {
-        let c = mesh.mesh.centroid(quad);
+    for (el, fr) in pending.committed.iter().filter_map(|&e| elements.get(e).ok()) {
+        let c = mesh.mesh.centroid(el.quad);
         sink.write_line(&format!(
-            "{},{ply},{quad},{:.6},{:.6},{strain:e},{released:e}",
-            m.increment, c[0], c[1]
+            "{},{},{},{:.6},{:.6},{:e},{:e}",
+            m.increment, el.ply_index, el.quad, c[0], c[1], fr.strain, fr.dissipated_mj
         ));
     }
     t.output += t0.elapsed().as_secs_f64();
