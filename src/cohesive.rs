@@ -47,12 +47,19 @@
 //!   stored      = Σ ½ t_i δ_i on the current elastic/secant branch (contact: ½ K_I δn²;
 //!                 failed: contact only)
 //!   dissipated  = Σ [G_i(δmax,i) − ½ f_i(δmax,i) δmax,i]      (not failed; 0 on the rise)
-//!               = Σ G_i(δmax,i)                              (failed)
+//!               = Σ [G_i(δ*max,i) − ½ f_i(δ*max,i) δ*max,i + ½ k_i(δ*max,i) s*_i²]   (failed)
 //! ```
 //!
 //! so that the work done by the tractions equals stored + dissipated along any path of loading
-//! and secant unloading/reloading (before failure exactly; at failure the released elastic energy
-//! goes into `dissipated`).
+//! and secant unloading/reloading. At failure the elastic energy still stored is released into
+//! `dissipated`. The starred values are those where the straight path from the committed
+//! separations to the trial ones first meets the failure condition (found by bisection): an
+//! evaluation that steps past failure books only the work done up to it, and a failed point's
+//! δmax is frozen, so sliding on after failure (no traction, no work) books nothing. Without
+//! this, a delaminated interface point that went on sliding across its first direction of slip
+//! booked the toughness of the second mode as well: up to 2 Γ per failed area (measured on the
+//! short DNT before the fix: 1.7–2.3 N/mm against GIIc = 0.9 N/mm, and an energy balance off by
+//! 20 %).
 //!
 //! Reference: Q. D. Yang and B. N. Cox, "Cohesive models for damage evolution in laminated
 //! composites", Int. J. Fracture 133 (2005) 107–137.
@@ -364,6 +371,11 @@ pub struct CohesivePoint {
     pub separation: [f64; 3],
     /// Energy dissipated by the viscous regularisation so far (N/mm).
     pub viscous_energy: f64,
+    /// Energy per unit area (N/mm) the point dissipated up to and including its failure: the
+    /// work its tractions did on the straight path from the committed separations to the
+    /// crossing of the failure condition (set by [`CohesiveLaw::evaluate`] when the point fails;
+    /// 0 while it has not failed). A failed point does no more work, so this stays fixed.
+    pub failure_energy: f64,
 }
 
 /// Result of one evaluation of a cohesive law.
@@ -458,6 +470,61 @@ impl YangCoxLaw {
     pub fn meets_failure(&self, state: &CohesivePoint) -> bool {
         self.damage_index(state) >= 1.0 || (0..3).any(|i| state.max_separation[i] >= self.modes[i].delta3())
     }
+
+    /// Where the straight path δ(λ) = δ0 + λ (δ − δ0), λ ∈ [0, 1], from the committed
+    /// separations δ0 = `committed.separation` to `sep` first meets the failure condition, for
+    /// a committed state that has not failed and a trial one that does.
+    ///
+    /// Along the path s_i(λ) = |δ_i(λ)| (mode I: max(δn, 0)) is convex in λ, so the running
+    /// maximum is m_i(λ) = max(δmax,i, s_i(λ)) and the failure condition is monotone in λ: the
+    /// crossing λ* is found by bisection (to the failing side, 60 halvings). Returns m(λ*) and
+    /// the energy the point has dissipated at failure,
+    ///
+    /// ```text
+    ///   Σ_i [G_i(m_i) − ½ f_i(m_i) m_i + ½ k_i(m_i) s_i²]   at λ*
+    /// ```
+    ///
+    /// with k_i the elastic/secant stiffness: the dissipation so far plus the elastic energy the
+    /// failure releases (G_i(m_i) for a mode loading at λ*, less for a mode then unloaded).
+    fn failure_crossing(&self, committed: &CohesivePoint, sep: [f64; 3]) -> ([f64; 3], f64) {
+        let at = |lambda: f64| {
+            let mut s = [0.0; 3];
+            let mut m = [0.0; 3];
+            for i in 0..3 {
+                let d = committed.separation[i] + lambda * (sep[i] - committed.separation[i]);
+                s[i] = if i == 0 { d.max(0.0) } else { d.abs() };
+                m[i] = committed.max_separation[i].max(s[i]);
+            }
+            (s, m)
+        };
+        let fails = |m: [f64; 3]| {
+            let probe = CohesivePoint {
+                max_separation: m,
+                ..*committed
+            };
+            self.meets_failure(&probe)
+        };
+        let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+        if fails(at(0.0).1) {
+            hi = 0.0;
+        } else {
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if fails(at(mid).1) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+        }
+        let (s, m) = at(hi);
+        let mut energy = 0.0;
+        for (i, law) in self.modes.iter().enumerate() {
+            energy +=
+                law.absorbed(m[i]) - 0.5 * law.curve(m[i]) * m[i] + 0.5 * secant_stiffness(law, m[i]) * s[i] * s[i];
+        }
+        (m, energy)
+    }
 }
 
 impl CohesiveLaw for YangCoxLaw {
@@ -471,13 +538,18 @@ impl CohesiveLaw for YangCoxLaw {
     fn evaluate(&self, committed: &CohesivePoint, sep: [f64; 3]) -> CohesiveResponse {
         let magnitude = [sep[0].max(0.0), sep[1].abs(), sep[2].abs()];
         let mut state = *committed;
-        for (i, m) in magnitude.iter().enumerate() {
-            state.max_separation[i] = committed.max_separation[i].max(*m);
+        if !committed.failed {
+            for (i, m) in magnitude.iter().enumerate() {
+                state.max_separation[i] = committed.max_separation[i].max(*m);
+            }
+            if self.meets_failure(&state) {
+                let (max, energy) = self.failure_crossing(committed, sep);
+                state.max_separation = max;
+                state.failure_energy = energy;
+                state.failed = true;
+            }
         }
         let damage_index = self.damage_index(&state);
-        if !state.failed && self.meets_failure(&state) {
-            state.failed = true;
-        }
         let mut traction = [0.0; 3];
         let mut tangent = [0.0; 3];
         let k_contact = self.modes[0].stiffness;
@@ -533,17 +605,15 @@ impl CohesiveLaw for YangCoxLaw {
     }
 
     /// Not failed: Σ [G_i(δmax,i) − ½ f_i(δmax,i) δmax,i] (0 while δmax,i ≤ δ1,i);
-    /// failed: Σ G_i(δmax,i). For a failed state this is exact when every mode was at its
-    /// maximum at failure (monotonic / proportional loading); if a mode was unloaded at that
-    /// moment it overstates the work done by that mode's remaining secant energy, which the
-    /// state does not record.
+    /// failed: the energy booked at failure, [`CohesivePoint::failure_energy`].
     fn dissipated_energy(&self, state: &CohesivePoint) -> f64 {
+        if state.failed {
+            return state.failure_energy;
+        }
         let mut w = 0.0;
         for (i, law) in self.modes.iter().enumerate() {
             let m = state.max_separation[i];
-            if state.failed {
-                w += law.absorbed(m);
-            } else if m > law.delta1() {
+            if m > law.delta1() {
                 w += law.absorbed(m) - 0.5 * law.curve(m) * m;
             }
         }
@@ -633,6 +703,9 @@ mod tests {
             }
             self.max_work = self.max_work.max(self.work);
             self.state = r.state;
+            // As the element kernels do (`element::add_viscous`): the state records its
+            // separations, the start of the next evaluation's path.
+            self.state.separation = sep;
             self.sep = sep;
             self.last = r;
             r
@@ -1207,6 +1280,63 @@ mod tests {
             assert!(unloads > 10);
             let err = (d.work - d.ledger()).abs() / d.max_work;
             assert!(err < 1e-4, "final ledger error {err}");
+        }
+    }
+
+    /// 8b. Energy ledger through failure: mode II into softening, then mode II unloads while
+    /// mode III loads until D = 1 is crossed, then the point slides on in both modes. The work of
+    /// the tractions (trapezoid, fine steps) equals stored + dissipated before, at and after
+    /// failure; after failure nothing more is booked. One coarse evaluation that jumps far past
+    /// failure books at most Γ (D = 1 at the crossing, equal mode II/III toughness), not Σ Γ_i.
+    #[test]
+    fn energy_ledger_through_failure() {
+        for law in laws() {
+            let s = law.modes[1];
+            let mut d = Driver::new(&law);
+            let soft = s.delta2() + 0.6 * (s.delta3() - s.delta2());
+            d.ramp([0.0, soft, 0.0], 4000);
+            assert!(!d.state.failed);
+            // Unload mode II to half, load mode III: D crosses 1 on the way.
+            let mut failed_at = None;
+            d.ramp_with([0.0, 0.5 * soft, 0.9 * s.delta3()], 40_000, |dr, r| {
+                if r.state.failed && failed_at.is_none() {
+                    failed_at = Some(dr.work);
+                }
+            });
+            assert!(d.state.failed, "the path must fail");
+            let tol = 1e-4 * s.toughness;
+            let ledger = law.dissipated_energy(&d.state) + law.stored_energy(&d.state, d.sep);
+            assert!(
+                (d.work - ledger).abs() <= tol,
+                "at failure: work {} vs ledger {ledger}",
+                d.work
+            );
+            // Mode II was unloaded at failure: less than Γ_II + Γ_III, and about Γ (D = 1).
+            assert!(law.dissipated_energy(&d.state) <= s.toughness * (1.0 + 1e-9));
+            let booked = law.dissipated_energy(&d.state);
+            let frozen = d.state.max_separation;
+            // Slide on in both modes, far past δ3: no traction, no work, nothing booked.
+            d.ramp([0.0, -3.0 * s.delta3(), 2.5 * s.delta3()], 500);
+            assert_eq!(law.dissipated_energy(&d.state), booked);
+            assert_eq!(d.state.max_separation, frozen);
+            assert!(
+                (d.work - booked).abs() <= tol,
+                "after failure: work {} vs {booked}",
+                d.work
+            );
+
+            // One coarse evaluation from the softened mode-II state far into mode III.
+            let mut c = Driver::new(&law);
+            c.ramp([0.0, soft, 0.0], 4000);
+            let r = law.evaluate(&c.state, [0.0, soft, 5.0 * s.delta3()]);
+            assert!(r.state.failed);
+            let e = law.dissipated_energy(&r.state);
+            assert!(
+                e <= s.toughness * (1.0 + 1e-9) && e > law.dissipated_energy(&c.state),
+                "coarse step books {e} (Γ = {})",
+                s.toughness
+            );
+            assert!((law.damage_index(&r.state) - 1.0).abs() <= 1e-9);
         }
     }
 

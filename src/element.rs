@@ -262,7 +262,12 @@ pub fn evaluate_cohesive_point<L: crate::cohesive::CohesiveLaw + ?Sized>(
     sep: [f64; 3],
 ) -> (crate::cohesive::CohesiveResponse, [f64; 3]) {
     let mut base = *committed;
-    base.failed |= mode.sticky_failure && previous_trial.failed;
+    if mode.sticky_failure && previous_trial.failed && !committed.failed {
+        // Failed for good at the crossing the earlier iterate found, with its booked energy.
+        base.failed = true;
+        base.max_separation = previous_trial.max_separation;
+        base.failure_energy = previous_trial.failure_energy;
+    }
     let mut r = law.evaluate(&base, sep);
     let kt = if mode.secant {
         secant_tangent(&r, sep)
@@ -555,5 +560,34 @@ mod tests {
         for i in 0..8 {
             assert!((ku[i] - f[i]).abs() < 1e-9 * f.iter().fold(0.0f64, |m, x| m.max(x.abs())));
         }
+    }
+
+    /// Sticky failure keeps the crossing and the energy the earlier iterate booked: a later
+    /// iterate that slides further (or back) books no more, and the point does not heal.
+    /// Reference: the energy ledger of `cohesive` (failed: the energy at the failure crossing).
+    #[test]
+    fn sticky_failure_keeps_the_booked_failure_energy() {
+        use crate::cohesive::{CohesiveLaw, ModeLaw, YangCoxLaw};
+        let shear = ModeLaw::triangular(80.0, 0.9, 5.9e4);
+        let law = YangCoxLaw::with_shear(ModeLaw::triangular(120.0, 0.25, 5.9e4), shear);
+        let committed = CohesivePoint::default();
+        let mode = CohesiveMode {
+            sticky_failure: true,
+            ..Default::default()
+        };
+        // First iterate: far past δ3 in mode II, fails at δ3 with Γ booked.
+        let (r1, _) = evaluate_cohesive_point(&law, mode, &committed, &committed, [0.0, 3.0 * shear.delta3(), 0.0]);
+        assert!(r1.state.failed);
+        assert!((law.dissipated_energy(&r1.state) - 0.9).abs() < 1e-12);
+        // Second iterate: back inside the rise, and sliding in mode III: stays failed, same energy.
+        let (r2, k2) = evaluate_cohesive_point(&law, mode, &committed, &r1.state, [0.0, 1e-4, 2.0 * shear.delta3()]);
+        assert!(r2.state.failed);
+        assert_eq!(r2.traction, [0.0; 3]);
+        assert_eq!(k2, [0.0; 3]);
+        assert_eq!(law.dissipated_energy(&r2.state), law.dissipated_energy(&r1.state));
+        assert_eq!(r2.state.max_separation, r1.state.max_separation);
+        // Without sticky failure the same second iterate starts again from the committed state.
+        let (r3, _) = evaluate_cohesive_point(&law, CohesiveMode::default(), &committed, &r1.state, [0.0, 1e-4, 0.0]);
+        assert!(!r3.state.failed);
     }
 }

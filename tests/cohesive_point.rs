@@ -419,6 +419,7 @@ fn uniform_sliding_integrates_to_point_traction_times_area() {
     let failed = CohesivePoint {
         max_separation: [0.0, m2.delta3(), 0.0],
         failed: true,
+        failure_energy: m2.toughness,
         ..Default::default()
     };
     let cases: [(&str, CohesivePoint, [f64; 2]); 5] = [
