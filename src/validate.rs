@@ -65,6 +65,9 @@ pub struct ValidationReport {
     pub ultimate_failure_reached: bool,
     /// The rows.
     pub checks: Vec<Check>,
+    /// For every failed row, what this run's own files show about it: (quantity, measured
+    /// facts). Written under the table of `validation.md`.
+    pub misses: Vec<(String, String)>,
 }
 
 /// The columns of `history.csv` by name.
@@ -357,11 +360,17 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
         });
     }
 
+    let misses = if failed {
+        miss_analysis(&checks, &h, &hpath, &s, peak, ipk)?
+    } else {
+        Vec::new()
+    };
     let report = ValidationReport {
         case,
         termination,
         ultimate_failure_reached: failed,
         checks,
+        misses,
     };
     write_markdown(out, &report)?;
     write_plots(out, &t, &tpath, stress, gauge, split, density, delam)?;
@@ -391,6 +400,12 @@ pub fn markdown(r: &ValidationReport) -> String {
         };
         let _ = writeln!(s, "| {} | {} | {} | {p} |", c.quantity, c.target, c.result);
     }
+    if !r.misses.is_empty() {
+        let _ = writeln!(s, "\n## The misses, measured in this run\n");
+        for (q, text) in &r.misses {
+            let _ = writeln!(s, "* **{q}.** {text}");
+        }
+    }
     let _ = writeln!(
         s,
         "\nPlots: stress_displacement.svg, split_length.svg, crack_density.svg, delaminated_area.svg; \
@@ -398,6 +413,162 @@ pub fn markdown(r: &ValidationReport) -> String {
          crack_pattern_100.svg, also as PNG (from patterns.jsonl)."
     );
     s
+}
+
+/// The first stress at which `col` reaches `level` (history order), if it does.
+fn stress_where(stress: &[f64], col: &[f64], level: f64) -> Option<f64> {
+    stress.iter().zip(col).find(|(_, v)| **v >= level).map(|(s, _)| *s)
+}
+
+fn fmt_stress(v: Option<f64>) -> String {
+    v.map_or("not reached".into(), |s| format!("{s:.0} MPa"))
+}
+
+/// Facts from the run's own files for each failed row, so that a miss comes with the numbers
+/// that explain it (not an interpretation): how the split grew with the load, how much of the
+/// interface is failed or only softening, when the cracks came, where the curve bent, where and
+/// with which sign the energy balance went wrong.
+fn miss_analysis(
+    checks: &[Check],
+    h: &HistoryTable,
+    hpath: &Path,
+    s: &serde_json::Value,
+    peak: f64,
+    ipk: usize,
+) -> Result<Vec<(String, String)>, ValidateError> {
+    let stress = h.col("nominal_stress_mpa", hpath)?;
+    let num = |k: &str| s.get(k).and_then(|v| v.as_f64()).unwrap_or(0.0);
+    let at = |name: &str| -> Result<f64, ValidateError> { Ok(h.col(name, hpath)?.get(ipk).copied().unwrap_or(0.0)) };
+    let mut out = Vec::new();
+    for c in checks.iter().filter(|c| c.pass == Some(false)) {
+        let q = c.quantity.as_str();
+        let text = if q.starts_with("ultimate strength") {
+            let rup = h.col("fibre_ruptures", hpath)?;
+            let first = rup.iter().position(|&n| n > 0.0);
+            format!(
+                "The peak is increment {} ({peak:.1} MPa). {}",
+                ipk + 1,
+                first.map_or("No fibre ruptured.".to_string(), |i| format!(
+                    "The first fibre ruptures came in increment {} ({:.1} MPa, {:.0} elements); \
+                     `ruptures.csv` lists where.",
+                    i + 1,
+                    stress[i],
+                    rup[i]
+                ))
+            )
+        } else if q.starts_with("split initiation") {
+            let split = h.col("split_length_mm", hpath)?;
+            let first = num("first_split_element_stress_mpa");
+            format!(
+                "The first split element came at {first:.1} MPa ({:.2} of the strength). The split \
+                 reached 0.2 mm at {}, 0.5 mm at {}, 1 mm at {}, 2 mm at {} and 5 mm at {}.",
+                first / peak,
+                fmt_stress(stress_where(stress, split, 0.2 - 1e-9)),
+                fmt_stress(stress_where(stress, split, 0.5 + 1e-9)),
+                fmt_stress(stress_where(stress, split, 1.0)),
+                fmt_stress(stress_where(stress, split, 2.0)),
+                fmt_stress(stress_where(stress, split, 5.0)),
+            )
+        } else if q.starts_with("delamination wedge") {
+            let (l, af, ap) = (
+                at("split_length_mm")?,
+                at("delaminated_area_mm2")?,
+                at("process_zone_area_mm2")?,
+            );
+            let tri = |a: f64| {
+                if l > 0.0 {
+                    (2.0 * a / (l * l)).atan().to_degrees()
+                } else {
+                    0.0
+                }
+            };
+            format!(
+                "At the peak the split is {l:.2} mm long; the interface has {af:.2} mm² failed and \
+                 {ap:.2} mm² in the process zone (softening, not failed). A triangle of area A along \
+                 a split of length L has the angle atan(2A/L²): {:.1}° for the failed area, {:.1}° \
+                 with the process zone as well. The wedge angle is fitted to the failed front.",
+                tri(af),
+                tri(af + ap)
+            )
+        } else if q.starts_with("transverse crack density") {
+            let dens = h.col("transverse_crack_density_per_mm", hpath)?;
+            let split = h.col("split_length_mm", hpath)?;
+            let by_load: Vec<String> = [0.25, 0.5, 0.75]
+                .iter()
+                .filter_map(|&f| {
+                    let i = (0..=ipk).find(|&i| stress[i] >= f * peak)?;
+                    Some(format!(
+                        "{:.0} % of the peak: {:.2} /mm along {:.1} mm",
+                        100.0 * f,
+                        dens[i],
+                        split[i]
+                    ))
+                })
+                .collect();
+            format!(
+                "At the peak: {:.0} transverse cracks, {:.0} of them open (a failed point), {:.2} /mm \
+                 along {:.1} mm of split. Earlier, at {}.",
+                at("transverse_cracks")?,
+                at("open_transverse_cracks")?,
+                dens[ipk],
+                split[ipk],
+                by_load.join("; at ")
+            )
+        } else if q.starts_with("stress–displacement") {
+            let u = h.col("applied_displacement_mm", hpath)?;
+            let k0 = if u[0] > 0.0 { stress[0] / u[0] } else { 0.0 };
+            let ratio: Vec<f64> = stress
+                .iter()
+                .zip(u)
+                .map(|(s, u)| if *u > 0.0 && k0 > 0.0 { 1.0 - s / u / k0 } else { 0.0 })
+                .collect();
+            let d = num("viscous_energy_mj");
+            let (pl, cr, de) = (
+                at("plastic_energy_mj")?,
+                at("crack_energy_mj")?,
+                at("delamination_energy_mj")?,
+            );
+            format!(
+                "The secant stiffness fell below 0.95 of the initial at {}, 0.9 at {} and 0.85 \
+                 at {}. Dissipated by the peak: plastic {pl:.1} mJ, cracks {cr:.1} mJ, \
+                 delamination {de:.1} mJ (viscous term, whole run: {d:.2} mJ).",
+                fmt_stress(stress_where(stress, &ratio, 0.05)),
+                fmt_stress(stress_where(stress, &ratio, 0.10)),
+                fmt_stress(stress_where(stress, &ratio, 0.15)),
+            )
+        } else if q.starts_with("energy balance") {
+            let w = h.col("external_work_mj", hpath)?;
+            let u = h.col("stored_energy_mj", hpath)?;
+            let d = h.col("dissipated_energy_mj", hpath)?;
+            let r = h.col("dynamic_release_mj", hpath)?;
+            let b = h.col("energy_balance_error", hpath)?;
+            let worst = (0..b.len()).fold(0, |m, i| if b[i] > b[m] { i } else { m });
+            let gap = w[worst] - u[worst] - d[worst] - r[worst];
+            let over: Vec<usize> = (0..b.len()).filter(|&i| b[i] > 0.01).collect();
+            format!(
+                "Largest at increment {} ({:.1} MPa): W − U − D − R = {gap:+.3} mJ of W = {:.2} mJ, \
+                 {}. {} increments are above 1 %{}.",
+                worst + 1,
+                stress[worst],
+                w[worst],
+                if gap > 0.0 {
+                    "work that no law booked (released in the jumps of cracks and failing points)"
+                } else {
+                    "more booked than the work done (energy created: a ledger inconsistency)"
+                },
+                over.len(),
+                over.first().map_or(String::new(), |&i| format!(
+                    ", the first at increment {} ({:.1} MPa)",
+                    i + 1,
+                    stress[i]
+                ))
+            )
+        } else {
+            continue;
+        };
+        out.push((q.to_string(), text));
+    }
+    Ok(out)
 }
 
 fn write(path: PathBuf, text: &str) -> Result<(), ValidateError> {
@@ -726,4 +897,73 @@ fn pattern_scene(p: &PatternLine, pct: usize, half_w: f64, a: f64, angle_deg: f6
         "Cracks: blue transverse, red splitting, green off-axis (faded while D is below 1). Interface: dark grey delaminated, light grey process zone.".into(),
     ));
     scene
+}
+
+#[cfg(test)]
+mod tests {
+    //! The miss analysis reads the numbers it reports from the history: checked on a crafted
+    //! three-row history whose answers are known by hand (exact arithmetic, printed rounding).
+    use super::*;
+
+    fn table(cols: &[(&str, [f64; 3])]) -> HistoryTable {
+        HistoryTable {
+            columns: cols.iter().map(|(k, v)| (k.to_string(), v.to_vec())).collect(),
+            rows: 3,
+        }
+    }
+
+    fn failed(quantity: &str) -> Check {
+        Check {
+            quantity: quantity.into(),
+            target: String::new(),
+            result: String::new(),
+            pass: Some(false),
+            reported_only: false,
+        }
+    }
+
+    #[test]
+    fn misses_report_the_history_numbers() {
+        let h = table(&[
+            ("nominal_stress_mpa", [100.0, 200.0, 250.0]),
+            ("external_work_mj", [1.0, 2.0, 4.0]),
+            ("stored_energy_mj", [0.9, 1.5, 2.0]),
+            ("dissipated_energy_mj", [0.1, 0.6, 2.2]),
+            ("dynamic_release_mj", [0.0; 3]),
+            ("energy_balance_error", [0.0, 0.05, 0.05]),
+            ("split_length_mm", [0.0, 4.0, 10.0]),
+            ("delaminated_area_mm2", [0.0, 0.5, 2.0]),
+            ("process_zone_area_mm2", [0.0, 1.0, 3.0]),
+        ]);
+        let checks = [
+            failed("energy balance: largest"),
+            failed("delamination wedge angle at the peak"),
+            Check {
+                pass: Some(true),
+                ..failed("energy balance: a passing row")
+            },
+        ];
+        let s = serde_json::json!({});
+        let m = miss_analysis(&checks, &h, Path::new("history.csv"), &s, 250.0, 2).unwrap();
+        assert_eq!(m.len(), 2, "only the failed rows: {m:?}");
+        let balance = &m[0].1;
+        // Gaps W − U − D − R: 0, −0.1, −0.2 mJ; the first largest relative error is row 2.
+        assert!(balance.contains("increment 2 (200.0 MPa)"), "{balance}");
+        assert!(balance.contains("-0.100 mJ of W = 2.00 mJ"), "{balance}");
+        assert!(balance.contains("energy created"), "{balance}");
+        assert!(
+            balance.contains("2 increments are above 1 %, the first at increment 2"),
+            "{balance}"
+        );
+        // atan(2·2/10²) = 2.29°, atan(2·5/10²) = 5.71°.
+        let wedge = &m[1].1;
+        assert!(
+            wedge.contains("2.00 mm² failed") && wedge.contains("3.00 mm² in the process zone"),
+            "{wedge}"
+        );
+        assert!(
+            wedge.contains("2.3° for the failed area, 5.7° with the process zone"),
+            "{wedge}"
+        );
+    }
 }
