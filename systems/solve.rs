@@ -240,7 +240,22 @@ pub fn solve_equilibrium(world: &mut World) {
             eprintln!("damage round {round}: changed {}", world.resource::<DamageChanged>().0);
         }
         world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
-        if arc.is_some() && world.resource::<crate::systems::damage::PendingDamage>().ruptured.len() > n_pending {
+        let n_ruptured = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
+        if arc.is_some() && n_ruptured > n_pending {
+            if settings.relaxation_steps > 0 && settings.viscosity > 0.0 {
+                // With the rupture step available, an attempt under dissipation control that
+                // ruptures fibres is rejected at once: the stepper halves τ until the rupture
+                // displacement is bracketed within the smallest step, then the viscous rupture
+                // step takes the cascade. Re-equilibrating the cascade at fixed U first only
+                // failed, later and dearer: on the main job 8 attempts, 2 716 Newton iterations.
+                eq.ruptures_at_failure = n_ruptured;
+                eq.failure = Some(format!(
+                    "damage round {round}: {n_ruptured} fibre ruptures under dissipation control (rejected: \
+                     the rupture step takes the cascade)"
+                ));
+                world.insert_resource(eq);
+                return;
+            }
             hold_u = true;
         }
         if !world.resource::<DamageChanged>().0 {

@@ -25,8 +25,14 @@
 //! * Without the rupture step and the relaxation (`relaxation_steps = 0`) the same run ends as
 //!   `Termination::UnstableRupture` at the peak's U (bit for bit the same peak): the smallest
 //!   step that reaches the rupture strain finds no equilibrium at fixed U. This is what the
-//!   viscous rupture step is for (measured on this case: 4 rupture attempts, the fourth, at 1/8
+//!   viscous rupture step is for (measured on this case: 2 rupture attempts, the second, at 1/2
 //!   of the pseudo-time step, converges).
+//! * With the rupture step available, a dissipation-controlled attempt that ruptures fibres is
+//!   rejected in the round of its first ruptures (`attempts.csv`), not re-equilibrated at fixed
+//!   U; the bit-identical peak of the bare run (which still re-equilibrates, and fails) shows
+//!   that this changes no converged increment. Measured: 5 such attempts, 116 Newton iterations
+//!   in all (2 372 before the change); 1 781 Newton iterations in all the attempts of the run
+//!   against 4 037, 29 s against 105 s (`afem run`, alone on the machine).
 //! * `ruptures.csv` (the output file) against the ECS state: the ruptured elements of the
 //!   `FibreRupture` components, each listed once, in the increment whose `fibre_ruptures` count
 //!   (history.csv) includes it, with a triggering fibre strain above εf = 3.5 % (DESIGN.md 3.5),
@@ -172,6 +178,37 @@ fn the_ligament_ruptures_and_the_load_drops() {
         last.rupture_energy_mj
     );
     println!("first ruptures: {:?}", &listed[..listed.len().min(3)]);
+
+    // attempts.csv: under dissipation control with the rupture step available, an attempt that
+    // ruptures fibres is rejected in the damage round of its first ruptures (the cascade is left
+    // to the rupture step), and the cascade is taken by a rupture step.
+    let text = std::fs::read_to_string(dir.join("attempts.csv")).expect("attempts.csv");
+    let attempts: Vec<Vec<String>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.splitn(11, ',').map(str::to_string).collect())
+        .collect();
+    let with_ruptures: Vec<&Vec<String>> = attempts
+        .iter()
+        .filter(|a| a[1] == "dissipation" && a[9].parse::<usize>().unwrap() > 0)
+        .collect();
+    assert!(
+        !with_ruptures.is_empty(),
+        "the loading reached the rupture strain under dissipation control"
+    );
+    for a in &with_ruptures {
+        assert_eq!(a[5], "false", "{a:?}");
+        assert!(a[10].contains("rejected"), "{a:?}");
+    }
+    assert!(attempts.iter().any(|a| a[1] == "rupture" && a[5] == "true"));
+    println!(
+        "{} dissipation attempts rejected at their first ruptures, {} Newton iterations in them",
+        with_ruptures.len(),
+        with_ruptures
+            .iter()
+            .map(|a| a[8].parse::<usize>().unwrap())
+            .sum::<usize>()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 
     // Energy.
