@@ -487,15 +487,19 @@ impl YangCoxLaw {
     /// with k_i the elastic/secant stiffness: the dissipation so far plus the elastic energy the
     /// failure releases (G_i(m_i) for a mode loading at λ*, less for a mode then unloaded).
     fn failure_crossing(&self, committed: &CohesivePoint, sep: [f64; 3]) -> ([f64; 3], f64) {
+        // Separations along the path (mode I opening only: contact is not released at failure)
+        // and the running maxima.
         let at = |lambda: f64| {
-            let mut s = [0.0; 3];
+            let mut d = [0.0; 3];
             let mut m = [0.0; 3];
             for i in 0..3 {
-                let d = committed.separation[i] + lambda * (sep[i] - committed.separation[i]);
-                s[i] = if i == 0 { d.max(0.0) } else { d.abs() };
-                m[i] = committed.max_separation[i].max(s[i]);
+                d[i] = committed.separation[i] + lambda * (sep[i] - committed.separation[i]);
             }
-            (s, m)
+            d[0] = d[0].max(0.0);
+            for i in 0..3 {
+                m[i] = committed.max_separation[i].max(d[i].abs());
+            }
+            (d, m)
         };
         let fails = |m: [f64; 3]| {
             let probe = CohesivePoint {
@@ -517,13 +521,14 @@ impl YangCoxLaw {
                 }
             }
         }
-        let (s, m) = at(hi);
-        let mut energy = 0.0;
-        for (i, law) in self.modes.iter().enumerate() {
-            energy +=
-                law.absorbed(m[i]) - 0.5 * law.curve(m[i]) * m[i] + 0.5 * secant_stiffness(law, m[i]) * s[i] * s[i];
-        }
-        (m, energy)
+        // Dissipated so far plus the elastic energy the failure releases, both of the intact
+        // state at the crossing.
+        let (d, m) = at(hi);
+        let intact = CohesivePoint {
+            max_separation: m,
+            ..*committed
+        };
+        (m, self.dissipated_energy(&intact) + self.stored_energy(&intact, d))
     }
 }
 
@@ -538,18 +543,23 @@ impl CohesiveLaw for YangCoxLaw {
     fn evaluate(&self, committed: &CohesivePoint, sep: [f64; 3]) -> CohesiveResponse {
         let magnitude = [sep[0].max(0.0), sep[1].abs(), sep[2].abs()];
         let mut state = *committed;
-        if !committed.failed {
+        let damage_index = if committed.failed {
+            self.damage_index(&state)
+        } else {
             for (i, m) in magnitude.iter().enumerate() {
                 state.max_separation[i] = committed.max_separation[i].max(*m);
             }
-            if self.meets_failure(&state) {
+            let d = self.damage_index(&state);
+            if d >= 1.0 || (0..3).any(|i| state.max_separation[i] >= self.modes[i].delta3()) {
                 let (max, energy) = self.failure_crossing(committed, sep);
                 state.max_separation = max;
                 state.failure_energy = energy;
                 state.failed = true;
+                self.damage_index(&state)
+            } else {
+                d
             }
-        }
-        let damage_index = self.damage_index(&state);
+        };
         let mut traction = [0.0; 3];
         let mut tangent = [0.0; 3];
         let k_contact = self.modes[0].stiffness;

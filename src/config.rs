@@ -508,6 +508,14 @@ fn default_rounds() -> usize {
     50
 }
 
+impl SolverConfig {
+    /// Whether the viscous rupture step (and relaxation at fixed U) is configured:
+    /// `relaxation_steps` > 0 with a viscosity > 0.
+    pub fn rupture_step_available(&self) -> bool {
+        self.relaxation_steps > 0 && self.viscosity > 0.0
+    }
+}
+
 impl Default for SolverConfig {
     fn default() -> Self {
         Self {

@@ -528,7 +528,7 @@ fn after_smallest_step(
     message: String,
     du_min: f64,
 ) -> Result<Relaxation, Termination> {
-    if case.solver.relaxation_steps > 0 && case.solver.viscosity > 0.0 {
+    if case.solver.rupture_step_available() {
         let push = if eq.ruptures_at_failure > 0 { du_min } else { 0.0 };
         return Ok(Relaxation { dt: 1.0, push });
     }

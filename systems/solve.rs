@@ -242,7 +242,7 @@ pub fn solve_equilibrium(world: &mut World) {
         world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
         let n_ruptured = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
         if arc.is_some() && n_ruptured > n_pending {
-            if settings.relaxation_steps > 0 && settings.viscosity > 0.0 {
+            if settings.rupture_step_available() {
                 // With the rupture step available, an attempt under dissipation control that
                 // ruptures fibres is rejected at once: the stepper halves τ until the rupture
                 // displacement is bracketed within the smallest step, then the viscous rupture
