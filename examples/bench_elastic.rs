@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use afem::config::CaseConfig;
 use afem::model::build_world;
-use afem::pipeline::{run_load_steps, NewtonIteration};
+use afem::pipeline::{run_load_steps, NewtonIteration, TangentAssembly};
 use afem::resources::{GlobalSystem, StageTimers};
 use afem::run::peak_rss_mib;
 
@@ -59,12 +59,13 @@ fn main() {
         // 3. first Newton schedule run: pattern + symbolic + assembly
         world.run_schedule(NewtonIteration);
         let t = *world.resource::<StageTimers>();
-        let nnz = world.resource::<GlobalSystem>().pattern.nnz();
+        let nnz = world.resource::<GlobalSystem>().pattern.nnz_full();
         // 4. assembly, factorization, solve
         let mut asm = Vec::new();
         for _ in 0..5 {
             let t0 = Instant::now();
             world.run_schedule(NewtonIteration);
+            world.run_schedule(TangentAssembly);
             asm.push(t0.elapsed().as_secs_f64());
         }
         let (numeric, solve) = {

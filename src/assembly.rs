@@ -3,10 +3,12 @@
 //! * [`DofMap`]: global dof `2·(ply·n_nodes + node) + component`, then ghost dofs appended by
 //!   augmentation; each dof is free (with an index into the reduced system) or prescribed
 //!   (`u = factor · U`, factor 0 for a symmetry plane, 1 on the loaded end).
-//! * [`SparsePattern`]: the CSC pattern of the free × free tangent, built once per dof topology
-//!   from the element dof lists (both triangles kept, so LU can read it too), plus
+//! * [`SparsePattern`]: the CSC pattern of the lower triangle (row ≥ column) of the free × free
+//!   tangent, built once per dof topology from the element dof lists, plus
 //!   [`SparsePattern::slots`], which maps an element's local (a, b) entries to value indices so that
-//!   every Newton iteration scatters element matrices straight into the value array.
+//!   every Newton iteration scatters element matrices straight into the value array. The tangent is
+//!   symmetric and the LDLᵀ factorization reads one triangle, so the upper one is not stored: the
+//!   scatter writes half the entries, and the LU fallback mirrors the triangle when it needs it.
 
 /// Marker for a prescribed dof in `free_index`, or a skipped slot.
 pub const NONE: u32 = u32::MAX;
@@ -52,19 +54,20 @@ impl DofMap {
     }
 }
 
-/// CSC pattern of the reduced (free × free) tangent.
+/// CSC pattern of the lower triangle (row ≥ column) of the reduced (free × free) tangent.
 #[derive(Clone, Debug, Default)]
 pub struct SparsePattern {
     /// Order.
     pub n: usize,
     /// Column pointers (n + 1).
     pub col_ptr: Vec<usize>,
-    /// Row indices, sorted within each column.
+    /// Row indices, sorted within each column, each ≥ its column.
     pub row_idx: Vec<usize>,
 }
 
 impl SparsePattern {
-    /// Pattern of the union of the element dof lists (global dofs mapped through `map`).
+    /// Lower-triangle pattern of the union of the element dof lists (global dofs mapped through
+    /// `map`).
     pub fn build<'a>(map: &DofMap, elements: impl Iterator<Item = &'a [usize]>) -> Self {
         let n = map.n_free;
         let mut cols: Vec<Vec<u32>> = vec![Vec::new(); n];
@@ -77,7 +80,7 @@ impl SparsePattern {
                 let col = &mut cols[j as usize];
                 for &di in dofs {
                     let i = map.free_index[di];
-                    if i != NONE {
+                    if i != NONE && i >= j {
                         col.push(i);
                     }
                 }
@@ -96,26 +99,37 @@ impl SparsePattern {
         Self { n, col_ptr, row_idx }
     }
 
-    /// Number of stored entries.
+    /// Number of stored entries (lower triangle).
     pub fn nnz(&self) -> usize {
         self.row_idx.len()
     }
 
-    /// Value index of entry (row, col), if stored.
+    /// Number of non-zeros of the full symmetric matrix (both triangles).
+    pub fn nnz_full(&self) -> usize {
+        2 * self.row_idx.len() - self.n
+    }
+
+    /// `y += A x` for the symmetric matrix whose lower triangle `values` holds.
+    pub fn symmetric_mul_add(&self, values: &[f64], x: &[f64], y: &mut [f64]) {
+        lower_symmetric_mul_add(&self.col_ptr, &self.row_idx, values, x, y);
+    }
+
+    /// Value index of entry (row, col), if stored (row ≥ col: the upper triangle is not).
     pub fn find(&self, row: usize, col: usize) -> Option<usize> {
         let (s, e) = (self.col_ptr[col], self.col_ptr[col + 1]);
         self.row_idx[s..e].binary_search(&row).ok().map(|k| s + k)
     }
 
     /// Slots of an element: for local entry (a, b) (row-major, `a·n + b`), the value index of
-    /// (free(a), free(b)), or [`NONE`] when either dof is prescribed. Written into `out`.
+    /// (free(a), free(b)), or [`NONE`] when either dof is prescribed or the entry lies in the
+    /// upper triangle (free(a) < free(b)). Written into `out`.
     pub fn slots(&self, map: &DofMap, dofs: &[usize], out: &mut Vec<u32>) {
         out.clear();
         for &da in dofs {
             let i = map.free_index[da];
             for &db in dofs {
                 let j = map.free_index[db];
-                if i == NONE || j == NONE {
+                if i == NONE || j == NONE || i < j {
                     out.push(NONE);
                 } else {
                     out.push(
@@ -128,39 +142,47 @@ impl SparsePattern {
     }
 }
 
-/// Scatters one element's matrix and force: `values[slot] += k`, `force[dof] += f`, and for the
-/// tangent predictor `rhs[free(a)] -= Σ_b k_ab du_b` over prescribed dofs b with increments `du`.
+/// `y += A x` for a symmetric A stored as its lower triangle in CSC (`col_ptr`, `row_idx`,
+/// `values`): each stored a_ij (i ≥ j) adds a_ij x_j to y_i and, off the diagonal, a_ij x_i to y_j.
+pub fn lower_symmetric_mul_add(col_ptr: &[usize], row_idx: &[usize], values: &[f64], x: &[f64], y: &mut [f64]) {
+    for j in 0..col_ptr.len() - 1 {
+        let (xj, mut yj) = (x[j], 0.0);
+        for k in col_ptr[j]..col_ptr[j + 1] {
+            let i = row_idx[k];
+            y[i] += values[k] * xj;
+            if i != j {
+                yj += values[k] * x[i];
+            }
+        }
+        y[j] += yj;
+    }
+}
+
+/// Scatters one element's matrix: `values[slot] += k` for every stored slot (local entries in
+/// the upper triangle or on a prescribed dof have the slot [`NONE`]).
 #[inline]
-pub fn scatter_element(
-    map: &DofMap,
-    dofs: &[usize],
-    slots: &[u32],
-    k: &[f64],
-    f: &[f64],
-    values: &mut [f64],
-    force: &mut [f64],
-    predictor: Option<(&[f64], &mut [f64])>,
-) {
-    let n = dofs.len();
-    for (s, &slot) in slots.iter().enumerate() {
+pub fn scatter_matrix(slots: &[u32], k: &[f64], values: &mut [f64]) {
+    for (&slot, &kv) in slots.iter().zip(k) {
         if slot != NONE {
-            values[slot as usize] += k[s];
+            values[slot as usize] += kv;
         }
     }
-    for (a, &d) in dofs.iter().enumerate() {
-        force[d] += f[a];
-    }
-    if let Some((du, rhs)) = predictor {
-        for (b, &db) in dofs.iter().enumerate() {
-            let dub = du[db];
-            if dub == 0.0 || map.free_index[db] != NONE {
-                continue;
-            }
-            for (a, &da) in dofs.iter().enumerate() {
-                let i = map.free_index[da];
-                if i != NONE {
-                    rhs[i as usize] -= k[a * n + b] * dub;
-                }
+}
+
+/// The tangent predictor's term of one element: `rhs[free(a)] −= Σ_b k_ab du_b` over the
+/// prescribed dofs b with increments `du`.
+#[inline]
+pub fn scatter_predictor(map: &DofMap, dofs: &[usize], k: &[f64], du: &[f64], rhs: &mut [f64]) {
+    let n = dofs.len();
+    for (b, &db) in dofs.iter().enumerate() {
+        let dub = du[db];
+        if dub == 0.0 || map.free_index[db] != NONE {
+            continue;
+        }
+        for (a, &da) in dofs.iter().enumerate() {
+            let i = map.free_index[da];
+            if i != NONE {
+                rhs[i as usize] -= k[a * n + b] * dub;
             }
         }
     }
@@ -223,12 +245,61 @@ mod tests {
         let e2 = [2usize, 3, 4, 5];
         let p = SparsePattern::build(&map, [&e1[..], &e2[..]].into_iter());
         assert_eq!(p.n, 5);
-        // free dofs 1..=5 → 0..=4; dof 1 couples 1,2,3 → rows 0,1,2
+        // free dofs 1..=5 → 0..=4; dof 1 couples 1,2,3 → rows 0,1,2 (all on or below the diagonal)
         assert_eq!(&p.row_idx[p.col_ptr[0]..p.col_ptr[1]], &[0, 1, 2]);
-        assert_eq!(&p.row_idx[p.col_ptr[4]..p.col_ptr[5]], &[1, 2, 3, 4]);
+        // free dof 1 couples 0..=4: rows 1..=4 below the diagonal
+        assert_eq!(&p.row_idx[p.col_ptr[1]..p.col_ptr[2]], &[1, 2, 3, 4]);
+        // the last column holds its diagonal only
+        assert_eq!(&p.row_idx[p.col_ptr[4]..p.col_ptr[5]], &[4]);
+        assert_eq!(p.nnz_full(), 3 * 3 + 4 * 4 - 2 * 2);
         let mut s = Vec::new();
         p.slots(&map, &e1, &mut s);
         assert_eq!(s[0], NONE);
         assert_eq!(s[5] as usize, p.find(0, 0).unwrap());
+        // local (1, 2) is free (0, 1): upper, not stored; (2, 1) is its lower mirror
+        assert_eq!(s[6], NONE);
+        assert_eq!(s[9] as usize, p.find(1, 0).unwrap());
+    }
+
+    /// Reference: the symmetric product from the lower triangle equals the dense product of the
+    /// full matrix assembled from the same element matrices (1e-14).
+    #[test]
+    fn symmetric_product_from_the_lower_triangle() {
+        let map = DofMap::new(6, &[(0, 0.0)]);
+        let elems = [[0usize, 1, 2, 3], [2, 3, 4, 5]];
+        let p = SparsePattern::build(&map, elems.iter().map(|e| &e[..]));
+        let mut values = vec![0.0; p.nnz()];
+        let mut dense = [[0.0f64; 5]; 5];
+        let mut slots = Vec::new();
+        for (m, e) in elems.iter().enumerate() {
+            // a symmetric element matrix
+            let k: Vec<f64> = (0..16)
+                .map(|s| {
+                    let (a, b) = (s / 4, s % 4);
+                    ((a + b + m) as f64 * 0.7).cos() + if a == b { 3.0 } else { 0.0 }
+                })
+                .collect();
+            p.slots(&map, e, &mut slots);
+            for (s, &slot) in slots.iter().enumerate() {
+                if slot != NONE {
+                    values[slot as usize] += k[s];
+                }
+                let (ia, ib) = (map.free_index[e[s / 4]], map.free_index[e[s % 4]]);
+                if ia != NONE && ib != NONE {
+                    dense[ia as usize][ib as usize] += k[s];
+                }
+            }
+        }
+        let x: Vec<f64> = (0..5).map(|i| 1.0 + 0.3 * i as f64).collect();
+        let mut y = vec![0.0; 5];
+        p.symmetric_mul_add(&values, &x, &mut y);
+        for i in 0..5 {
+            let yd: f64 = (0..5).map(|j| dense[i][j] * x[j]).sum();
+            assert!(
+                (y[i] - yd).abs() < 1e-14 * yd.abs().max(1.0),
+                "row {i}: {} vs {yd}",
+                y[i]
+            );
+        }
     }
 }

@@ -8,9 +8,11 @@
 //! Increment schedule (one per load level)          NewtonIteration schedule (one per iterate)
 //!   Stage::ApplyLoad     apply_load                  NewtonStage::Prepare   rebuild_pattern
 //!   Stage::Equilibrium   solve_equilibrium ──runs──▶ NewtonStage::Evaluate  assemble_plies, assemble_segments, assemble_interfaces
-//!   Stage::Measure       measure_response            NewtonStage::Scatter   scatter_global
+//!   Stage::Measure       measure_response            NewtonStage::Scatter   scatter_residual
 //!   Stage::Commit        commit_state    (if converged)
 //!   Stage::Log           log_history, log_crack_pattern, log_ruptures, log_rerun (if converged)
+//!                                                  TangentAssembly schedule (before a factorization)
+//!                                                    scatter_tangent
 //!                                                  DamageRound schedule (after each equilibrium)
 //!                                                    DamageStage::EvaluateStress  evaluate_stress
 //!                                                    DamageStage::FibreRupture    check_fibre_rupture
@@ -38,6 +40,13 @@ pub struct Increment;
 #[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
 pub struct NewtonIteration;
 
+/// The global tangent of the last [`NewtonIteration`]: its element matrices scattered into the
+/// fixed pattern. Run on demand, before a factorization, so that evaluations whose tangent is
+/// never factorized (line-search and backtracking trials, final residual checks) cost no matrix
+/// scatter.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct TangentAssembly;
+
 /// One damage round after an equilibrium: stresses, damage checks, augmentation.
 #[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
 pub struct DamageRound;
@@ -64,7 +73,7 @@ pub enum NewtonStage {
     Prepare,
     /// Element kernels (parallel over entities).
     Evaluate,
-    /// Serial scatter into the global system.
+    /// Serial scatter of the element forces into the global residual.
     Scatter,
 }
 
@@ -85,7 +94,7 @@ fn converged(eq: Res<Equilibrium>) -> bool {
     eq.converged
 }
 
-/// Builds the three schedules and adds them to the world.
+/// Builds the four schedules and adds them to the world.
 pub fn add_schedules(world: &mut World) {
     let mut inc = Schedule::new(Increment);
     inc.set_executor(SingleThreadedExecutor::new());
@@ -129,9 +138,14 @@ pub fn add_schedules(world: &mut World) {
         )
             .chain()
             .in_set(NewtonStage::Evaluate),
-        systems::assemble::scatter_global.in_set(NewtonStage::Scatter),
+        systems::assemble::scatter_residual.in_set(NewtonStage::Scatter),
     ));
     world.add_schedule(newton);
+
+    let mut tangent = Schedule::new(TangentAssembly);
+    tangent.set_executor(SingleThreadedExecutor::new());
+    tangent.add_systems(systems::assemble::scatter_tangent);
+    world.add_schedule(tangent);
 
     let mut damage = Schedule::new(DamageRound);
     damage.set_executor(SingleThreadedExecutor::new());

@@ -128,6 +128,29 @@ pub struct GlobalSystem {
     pub counters: SolverCounters,
     /// Pattern builds performed.
     pub pattern_builds: usize,
+    /// Assemblies (element evaluations and scatters of the residual) performed.
+    pub assemblies: usize,
+    /// Whether `values` (and the border terms) hold the tangent of the last evaluation.
+    pub tangent: TangentState,
+}
+
+/// State of the global tangent relative to the last evaluation ([`GlobalSystem::tangent`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TangentState {
+    /// Nothing evaluated yet.
+    #[default]
+    Empty,
+    /// The element matrices of the last evaluation are in the entities' local systems but not
+    /// yet scattered; `border`: the border terms of dissipation control are to be scattered too.
+    Pending {
+        /// Scatter the border terms.
+        border: bool,
+    },
+    /// `values` holds the tangent of the last evaluation (with the border terms if `border`).
+    Assembled {
+        /// The border terms were scattered.
+        border: bool,
+    },
 }
 
 /// Load state of the displacement-controlled driver.

@@ -105,6 +105,9 @@ pub struct Summary {
     pub numeric_factorizations: usize,
     /// LU fallbacks.
     pub lu_fallbacks: usize,
+    /// Assemblies: evaluations of every element at a trial state, with the scatter of the
+    /// residual (Newton iterates, line-search and backtracking trials, re-evaluations).
+    pub assemblies: usize,
     /// Wall time per stage (s).
     pub stage_times_s: StageTimers,
     /// Peak resident memory of the process (MiB).
@@ -203,6 +206,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         symbolic_analyses: sys.counters.symbolic_analyses,
         numeric_factorizations: sys.counters.numeric_factorizations,
         lu_fallbacks: sys.counters.lu_fallbacks,
+        assemblies: sys.assemblies,
         stage_times_s: *world.resource::<StageTimers>(),
         peak_memory_mib: peak_rss_mib(),
         ultimate_strength_mpa: h.peak_stress,

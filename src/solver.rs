@@ -1,11 +1,12 @@
 //! Sparse linear solver over faer: symbolic analysis once per dof topology, numeric LDLᵀ many times.
 //!
-//! The reduced tangent is stored with both triangles ([`crate::assembly::SparsePattern`]).
+//! The reduced tangent is stored as its lower triangle ([`crate::assembly::SparsePattern`]).
 //! [`LinearSolver::factorize`] runs faer's supernodal/simplicial LDLᵀ (no pivoting, AMD ordering) on
-//! the lower triangle, which handles the symmetric tangent even when softening makes it
-//! indefinite. A zero pivot, a non-finite solution or a solution whose residual
-//! `‖b − A x‖ / ‖b‖` exceeds [`LinearSolver::RESIDUAL_LIMIT`] falls back to faer's sparse LU
-//! (its own symbolic analysis, also cached). Counters report every symbolic analysis and
+//! it, which handles the symmetric tangent even when softening makes it indefinite. A zero
+//! pivot, a non-finite solution or a solution whose residual `‖b − A x‖ / ‖b‖` exceeds
+//! [`LinearSolver::RESIDUAL_LIMIT`] falls back to faer's sparse LU on the full matrix (the
+//! triangle mirrored; the full pattern and its symbolic analysis built on the first fallback and
+//! cached). Counters report every symbolic analysis and
 //! numeric factorization so that tests can check the "symbolic once" rule.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -63,6 +64,9 @@ pub struct LinearSolver {
     factor_mem: MemBuffer,
     solve_mem: MemBuffer,
     lu_symbolic: Option<SymbolicLu<usize>>,
+    /// Full (both triangles) pattern for LU, and for each of its entries the index of the stored
+    /// lower-triangle value it mirrors (built on the first fallback).
+    lu_full: Option<(SymbolicSparseColMat<usize>, Vec<usize>)>,
     lu: Option<Lu<usize, f64>>,
     use_lu: bool,
     /// Work counters (carried across topologies by the caller via [`LinearSolver::rebuild`]).
@@ -100,6 +104,7 @@ impl LinearSolver {
             factor_mem,
             solve_mem,
             lu_symbolic: None,
+            lu_full: None,
             lu: None,
             use_lu: false,
             counters,
@@ -137,11 +142,43 @@ impl LinearSolver {
         Ok(())
     }
 
+    /// The full symmetric pattern of the stored lower triangle and, per full entry, the lower
+    /// value it mirrors.
+    fn mirror_pattern(&self) -> (SymbolicSparseColMat<usize>, Vec<usize>) {
+        let n = self.n();
+        let (cp, ri) = (self.pattern.col_ptr(), self.pattern.row_idx());
+        let mut cols: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+        for j in 0..n {
+            for k in cp[j]..cp[j + 1] {
+                let i = ri[k];
+                cols[j].push((i, k));
+                if i != j {
+                    cols[i].push((j, k));
+                }
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let (mut row_idx, mut source) = (Vec::new(), Vec::new());
+        col_ptr.push(0);
+        for col in &mut cols {
+            col.sort_unstable();
+            row_idx.extend(col.iter().map(|e| e.0));
+            source.extend(col.iter().map(|e| e.1));
+            col_ptr.push(row_idx.len());
+        }
+        (SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx), source)
+    }
+
     fn factorize_lu(&mut self, values: &[f64]) -> Result<(), SolveError> {
-        let a = SparseColMatRef::new(self.pattern.as_ref(), values);
+        if self.lu_full.is_none() {
+            self.lu_full = Some(self.mirror_pattern());
+        }
+        let (full, source) = self.lu_full.as_ref().expect("set above");
+        let full_values: Vec<f64> = source.iter().map(|&k| values[k]).collect();
+        let a = SparseColMatRef::new(full.as_ref(), &full_values);
         if self.lu_symbolic.is_none() {
             self.lu_symbolic =
-                Some(SymbolicLu::try_new(self.pattern.as_ref()).map_err(|e| SolveError::Backend(format!("{e:?}")))?);
+                Some(SymbolicLu::try_new(full.as_ref()).map_err(|e| SolveError::Backend(format!("{e:?}")))?);
             self.counters.lu_symbolic_analyses += 1;
         }
         self.counters.lu_fallbacks += 1;
@@ -154,24 +191,36 @@ impl LinearSolver {
 
     /// Solves A x = b in place (`x` holds b on entry); checks the residual and falls back to LU.
     pub fn solve(&mut self, values: &[f64], x: &mut [f64]) -> Result<(), SolveError> {
+        let n = x.len();
+        self.solve_columns(values, x, n)
+    }
+
+    /// Solves for the columns of the column-major `cols` (each of length `n`) in place.
+    fn solve_columns(&mut self, values: &[f64], cols: &mut [f64], n: usize) -> Result<(), SolveError> {
         let t0 = std::time::Instant::now();
-        let b = x.to_vec();
-        self.solve_raw(x);
-        if !self.use_lu && !self.acceptable(values, &b, x) {
+        let b = cols.to_vec();
+        let ok = |s: &Self, x: &[f64]| {
+            x.chunks(n)
+                .zip(b.chunks(n))
+                .all(|(xc, bc)| s.acceptable(values, bc, xc))
+        };
+        self.solve_raw(cols, n);
+        let mut good = ok(self, cols);
+        if !self.use_lu && !good {
             self.factorize_lu(values)?;
-            x.copy_from_slice(&b);
-            self.solve_raw(x);
+            cols.copy_from_slice(&b);
+            self.solve_raw(cols, n);
+            good = ok(self, cols);
         }
-        if !self.acceptable(values, &b, x) {
+        if !good {
             return Err(SolveError::Singular("solution not finite or residual too large".into()));
         }
         self.times.solve = t0.elapsed().as_secs_f64();
         Ok(())
     }
 
-    fn solve_raw(&mut self, x: &mut [f64]) {
-        let n = x.len();
-        let mat = MatMut::from_column_major_slice_mut(x, n, 1);
+    fn solve_raw(&mut self, cols: &mut [f64], n: usize) {
+        let mat = MatMut::from_column_major_slice_mut(cols, n, cols.len() / n);
         if self.use_lu {
             self.lu.as_ref().expect("LU factorized").solve_in_place(mat);
         } else {
@@ -188,15 +237,10 @@ impl LinearSolver {
         if !x.iter().all(|v| v.is_finite()) {
             return false;
         }
-        let mut r = b.to_vec();
-        let cp = self.pattern.col_ptr();
-        let ri = self.pattern.row_idx();
-        for j in 0..self.n() {
-            let xj = x[j];
-            for k in cp[j]..cp[j + 1] {
-                r[ri[k]] -= values[k] * xj;
-            }
-        }
+        // r = b − A x, A symmetric from its lower triangle.
+        let mut ax = vec![0.0; b.len()];
+        crate::assembly::lower_symmetric_mul_add(self.pattern.col_ptr(), self.pattern.row_idx(), values, x, &mut ax);
+        let r: Vec<f64> = b.iter().zip(&ax).map(|(bi, ai)| bi - ai).collect();
         let nb = b.iter().map(|v| v * v).sum::<f64>().sqrt();
         let nr = r.iter().map(|v| v * v).sum::<f64>().sqrt();
         nr <= Self::RESIDUAL_LIMIT * nb.max(f64::MIN_POSITIVE)
@@ -239,5 +283,26 @@ mod tests {
         s.solve(&vals, &mut x).unwrap();
         assert_eq!(s.counters.symbolic_analyses, 1);
         assert_eq!(s.counters.numeric_factorizations, 2);
+    }
+
+    /// Reference: A = [[0, 1, 0], [1, 0, 0], [0, 0, 2]] is regular but has no unpivoted LDLᵀ
+    /// (zero first pivot in any order that starts in the 2×2 block): the solver falls back to LU on
+    /// the mirrored full matrix, and A x = b with b = (1, 2, 4) gives x = (2, 1, 2) to 1e-12.
+    #[test]
+    fn zero_pivot_falls_back_to_lu_on_the_mirrored_matrix() {
+        let map = DofMap::new(3, &[]);
+        let p = SparsePattern::build(&map, [[0usize, 1], [2, 2]].iter().map(|e| &e[..]));
+        assert_eq!(p.nnz(), 4); // (0,0), (1,0), (1,1), (2,2)
+        let mut vals = vec![0.0; p.nnz()];
+        vals[p.find(1, 0).unwrap()] = 1.0;
+        vals[p.find(2, 2).unwrap()] = 2.0;
+        let mut s = LinearSolver::new(&p, SolverCounters::default()).unwrap();
+        s.factorize(&vals).unwrap();
+        let mut x = vec![1.0, 2.0, 4.0];
+        s.solve(&vals, &mut x).unwrap();
+        assert_eq!(s.counters.lu_fallbacks, 1, "the zero pivot must send the solve to LU");
+        for (xi, e) in x.iter().zip([2.0, 1.0, 2.0]) {
+            assert!((xi - e).abs() < 1e-12, "{x:?}");
+        }
     }
 }

@@ -1,6 +1,7 @@
-//! Assembly: element kernels in parallel into per-entity buffers, then one serial scatter into the
-//! fixed CSC pattern (bit-identical for any thread count: each element's numbers do not depend on
-//! the schedule, and the sum runs in one fixed order).
+//! Assembly: element kernels in parallel into per-entity buffers, then serial scatters into the
+//! global force and, when a factorization needs it, into the fixed CSC pattern of the tangent
+//! (bit-identical for any thread count: each element's numbers do not depend on the schedule,
+//! and every sum runs in one fixed order).
 
 use bevy_ecs::prelude::*;
 
@@ -9,7 +10,7 @@ use crate::components::*;
 use crate::element::{crack_segment, interface_kernel, quad4_ply, InterfaceLaw};
 use crate::resources::{
     AssemblyOrder, CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, StageTimers,
-    TangentMode,
+    TangentMode, TangentState,
 };
 use crate::solver::LinearSolver;
 
@@ -234,22 +235,61 @@ pub fn assemble_interfaces(
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
-/// Scatters all local systems into the global values and forces, serially in the stable
-/// [`AssemblyOrder`].
-pub fn scatter_global(
+/// Scatters all local forces into the global internal force, serially in the stable
+/// [`AssemblyOrder`] (and, for the tangent predictor, the prescribed-increment term, which needs
+/// the element matrices of this evaluation). The element matrices stay in the entities'
+/// [`LocalSystem`]s: the global tangent is scattered only when a factorization needs it
+/// ([`scatter_tangent`]), so a line-search trial or a final residual check costs no matrix scatter.
+pub fn scatter_residual(
+    dofs: Res<Dofs>,
+    mut sys: ResMut<GlobalSystem>,
+    mut timers: ResMut<StageTimers>,
+    order: Res<AssemblyOrder>,
+    q: Query<(&ElementDofs, &LocalSystem)>,
+) {
+    let t0 = std::time::Instant::now();
+    let sys = &mut *sys;
+    sys.assemblies += 1;
+    sys.force.fill(0.0);
+    let predictor = sys.predictor;
+    if predictor {
+        sys.predictor_rhs.fill(0.0);
+    }
+    for (d, l) in order.entities.iter().filter_map(|&e| q.get(e).ok()) {
+        for (&dof, &f) in d.0.iter().zip(&l.f) {
+            sys.force[dof] += f;
+        }
+        if predictor {
+            crate::assembly::scatter_predictor(&dofs.map, &d.0, &l.k, &dofs.du_prescribed, &mut sys.predictor_rhs);
+        }
+    }
+    // The tangent of this evaluation, with the border terms if they are asked for now.
+    sys.tangent = TangentState::Pending { border: sys.border };
+    timers.scatter += t0.elapsed().as_secs_f64();
+}
+
+/// Scatters the element matrices of the last evaluation into the global tangent values (and,
+/// under dissipation control, the border terms), serially in the stable [`AssemblyOrder`]; runs
+/// in the [`crate::pipeline::TangentAssembly`] schedule before a factorization. Does nothing
+/// when the tangent is already assembled, or when the dof topology changed since the evaluation
+/// (the slots are stale: the tangent stays [`TangentState::Pending`] and the factorization
+/// reports it).
+pub fn scatter_tangent(
     dofs: Res<Dofs>,
     mut sys: ResMut<GlobalSystem>,
     mut timers: ResMut<StageTimers>,
     order: Res<AssemblyOrder>,
     q: Query<(&ElementDofs, &ScatterSlots, &LocalSystem)>,
 ) {
+    let TangentState::Pending { border } = sys.tangent else {
+        return;
+    };
+    if sys.built_for != dofs.topology {
+        return;
+    }
     let t0 = std::time::Instant::now();
     let sys = &mut *sys;
     sys.values.fill(0.0);
-    sys.force.fill(0.0);
-    sys.predictor_rhs.fill(0.0);
-    let predictor = sys.predictor;
-    let border = sys.border;
     if border {
         sys.border_rhs.clear();
         sys.border_rhs.resize(dofs.map.n_free, 0.0);
@@ -271,12 +311,8 @@ pub fn scatter_global(
                 &mut sys.border_kuu,
             );
         }
-        let pred = if predictor {
-            Some((&dofs.du_prescribed[..], &mut sys.predictor_rhs[..]))
-        } else {
-            None
-        };
-        crate::assembly::scatter_element(&dofs.map, &d.0, &s.0, &l.k, &l.f, &mut sys.values, &mut sys.force, pred);
+        crate::assembly::scatter_matrix(&s.0, &l.k, &mut sys.values);
     }
+    sys.tangent = TangentState::Assembled { border };
     timers.scatter += t0.elapsed().as_secs_f64();
 }

@@ -548,10 +548,18 @@ fn linear_solve(world: &mut World, b: &mut [f64]) -> Result<(), String> {
     solve_again(world, b)
 }
 
-/// Numeric factorization of the current tangent (timed, counted).
+/// Numeric factorization of the tangent of the last evaluation (scattered first if it is not
+/// yet; timed, counted).
 fn factorize_tangent(world: &mut World) -> Result<(), String> {
+    world.run_schedule(crate::pipeline::TangentAssembly);
     let mut sys = world.resource_mut::<GlobalSystem>();
     let sys = &mut *sys;
+    if !matches!(sys.tangent, crate::resources::TangentState::Assembled { .. }) {
+        return Err(format!(
+            "no tangent to factorize ({:?}: the dofs changed after the last evaluation)",
+            sys.tangent
+        ));
+    }
     let solver = sys.solver.as_mut().ok_or("no symbolic factorization")?;
     solver.factorize(&sys.values).map_err(|e| e.to_string())?;
     let num = solver.times.numeric;
