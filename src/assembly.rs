@@ -158,13 +158,17 @@ pub fn lower_symmetric_mul_add(col_ptr: &[usize], row_idx: &[usize], values: &[f
     }
 }
 
-/// Scatters one element's matrix: `values[slot] += k` for every stored slot (local entries in
-/// the upper triangle or on a prescribed dof have the slot [`NONE`]).
+/// Scatters one element's matrix into one range of the value array: `values[slot − lo] += k` for
+/// every slot in `lo .. lo + values.len()` (one thread's share of a parallel scatter; local entries
+/// in the upper triangle or on a prescribed dof have the slot [`NONE`] and are skipped).
 #[inline]
-pub fn scatter_matrix(slots: &[u32], k: &[f64], values: &mut [f64]) {
+pub fn scatter_matrix_range(slots: &[u32], k: &[f64], lo: u32, values: &mut [f64]) {
+    let len = values.len() as u32;
     for (&slot, &kv) in slots.iter().zip(k) {
-        if slot != NONE {
-            values[slot as usize] += kv;
+        // NONE wraps far past len, like any slot below lo.
+        let local = slot.wrapping_sub(lo);
+        if local < len {
+            values[local as usize] += kv;
         }
     }
 }
@@ -259,6 +263,41 @@ mod tests {
         // local (1, 2) is free (0, 1): upper, not stored; (2, 1) is its lower mirror
         assert_eq!(s[6], NONE);
         assert_eq!(s[9] as usize, p.find(1, 0).unwrap());
+    }
+
+    /// Reference: a scatter split into value ranges (any number of them) gives the same bits as
+    /// one range over the whole array (every value is summed in the same element order), and
+    /// skips NONE slots.
+    #[test]
+    fn range_split_scatter_is_bit_identical() {
+        let slots: Vec<Vec<u32>> = (0..40u32)
+            .map(|e| {
+                (0..16)
+                    .map(|s| if s % 5 == 3 { NONE } else { (e * 7 + s * 13) % 97 })
+                    .collect()
+            })
+            .collect();
+        let ks: Vec<Vec<f64>> = (0..40)
+            .map(|e| (0..16).map(|s| ((e * 16 + s) as f64 * 0.731).sin() * 1e3).collect())
+            .collect();
+        let mut whole = vec![0.0; 97];
+        for (s, k) in slots.iter().zip(&ks) {
+            scatter_matrix_range(s, k, 0, &mut whole);
+        }
+        for parts in [2usize, 3, 7] {
+            let chunk = 97usize.div_ceil(parts);
+            let mut split = vec![0.0; 97];
+            for (c, v) in split.chunks_mut(chunk).enumerate() {
+                for (s, k) in slots.iter().zip(&ks) {
+                    scatter_matrix_range(s, k, (c * chunk) as u32, v);
+                }
+            }
+            assert!(
+                whole.iter().zip(&split).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{parts} ranges"
+            );
+        }
+        assert!(whole.iter().any(|v| *v != 0.0));
     }
 
     /// Reference: the symmetric product from the lower triangle equals the dense product of the

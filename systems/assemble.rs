@@ -269,8 +269,11 @@ pub fn scatter_residual(
 }
 
 /// Scatters the element matrices of the last evaluation into the global tangent values (and,
-/// under dissipation control, the border terms), serially in the stable [`AssemblyOrder`]; runs
-/// in the [`crate::pipeline::TangentAssembly`] schedule before a factorization. Does nothing
+/// under dissipation control, the border terms) in the stable [`AssemblyOrder`]; runs in the
+/// [`crate::pipeline::TangentAssembly`] schedule before a factorization. The value array is split
+/// into one contiguous range per thread of the compute pool, and each thread adds, in the stable
+/// order, the element entries whose slots fall in its range: every value is summed in the same
+/// order for any thread count, so the result is bit-identical. Does nothing
 /// when the tangent is already assembled, or when the dof topology changed since the evaluation
 /// (the slots are stale: the tangent stays [`TangentState::Pending`] and the factorization
 /// reports it).
@@ -300,19 +303,30 @@ pub fn scatter_tangent(
             sys.u_hat[d] = f;
         }
     }
-    for (d, s, l) in order.entities.iter().filter_map(|&e| q.get(e).ok()) {
-        if border {
-            crate::assembly::scatter_border(
-                &dofs.map,
-                &d.0,
-                &l.k,
-                &sys.u_hat,
-                &mut sys.border_rhs,
-                &mut sys.border_kuu,
-            );
+    let items: Vec<(&[usize], &[u32], &[f64])> = order
+        .entities
+        .iter()
+        .filter_map(|&e| q.get(e).ok())
+        .map(|(d, s, l)| (d.0.as_slice(), s.0.as_slice(), l.k.as_slice()))
+        .collect();
+    if border {
+        for &(d, _, k) in &items {
+            crate::assembly::scatter_border(&dofs.map, d, k, &sys.u_hat, &mut sys.border_rhs, &mut sys.border_kuu);
         }
-        crate::assembly::scatter_matrix(&s.0, &l.k, &mut sys.values);
     }
+    let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+    let chunk = sys.values.len().div_ceil(pool.thread_num().max(1)).max(1);
+    let items = &items;
+    pool.scope(|scope| {
+        for (c, values) in sys.values.chunks_mut(chunk).enumerate() {
+            scope.spawn(async move {
+                let lo = (c * chunk) as u32;
+                for &(_, slots, k) in items {
+                    crate::assembly::scatter_matrix_range(slots, k, lo, values);
+                }
+            });
+        }
+    });
     sys.tangent = TangentState::Assembled { border };
     timers.scatter += t0.elapsed().as_secs_f64();
 }

@@ -98,6 +98,13 @@ impl DissipationConstraint {
     }
 }
 
+/// A Newton phase whose best relative residual has not halved for this many iterations has
+/// stagnated and ends (the stall rule may still accept its best iterate). Measured on the DNT
+/// cases: a secant phase that converges halves its residual every 10–25 iterations, while one
+/// that cannot converge sits within a factor 2 of its level (1e-2 to 1) to the phase's iteration
+/// limit of 100.
+pub const STAGNATION_ITERATIONS: usize = 30;
+
 /// Marker of a Newton failure under dissipation control that asks the stepper for a displacement
 /// step instead (the predictor found an elastic response).
 pub const FALLBACK_TO_DISPLACEMENT: &str = "dissipation predictor unusable (elastic response)";
@@ -750,6 +757,8 @@ fn newton_iterations(
     let mut last_energy = 0.0;
     // Iteration at which this phase last improved the best iterate (the stall rule's candidate).
     let mut best_at: Option<usize> = None;
+    // The stagnation rule: the residual level at the last halving, and its iteration.
+    let mut halving: Option<(f64, usize)> = None;
     loop {
         let rn = norm(&r);
         if !rn.is_finite() {
@@ -761,6 +770,10 @@ fn newton_iterations(
         let scale = world.resource::<LastResidual>().1;
         let rel = rn / fref.max(0.1 * scale).max(1e-12);
         world.resource_mut::<LastResidual>().0 = rel;
+        match halving {
+            Some((level, _)) if rel > 0.5 * level => {}
+            _ => halving = Some((rel, iters)),
+        }
         // Under dissipation control the constraint must hold too (to 1 % of τ): the committed
         // state is itself an equilibrium, and the increment has to move off it.
         let constraint_ok = arc.is_none_or(|c| {
@@ -832,6 +845,15 @@ fn newton_iterations(
                 return Ok((iters, rel));
             }
         }
+        if let Some((level, at)) = halving.filter(|h| iters >= h.1 + STAGNATION_ITERATIONS) {
+            return Err((
+                iters,
+                format!(
+                    "Newton stagnated: the relative residual ({rel:.3e}) has not halved from {level:.3e} \
+                     since iteration {at}"
+                ),
+            ));
+        }
         if iters >= s.max_iterations {
             return Err((
                 iters,
@@ -885,20 +907,24 @@ fn newton_iterations(
         if rel_old < 1e-3 && norm(&r_new) > rn {
             let mut best = (norm(&r_new), alpha);
             let mut at = alpha;
+            let mut last = (Vec::new(), 0.0);
             for trial in [0.5 * alpha, 0.25 * alpha] {
                 add_step(world, &b, du_load, trial - at);
                 at = trial;
-                let (r2, _) = evaluate(world);
-                let n2 = norm(&r2);
+                last = evaluate(world);
+                let n2 = norm(&last.0);
                 if n2 < best.0 {
                     best = (n2, trial);
                 }
             }
-            add_step(world, &b, du_load, best.1 - at);
             alpha = best.1;
-            let (r2, f2) = evaluate(world);
-            r_new = r2;
-            f_new = f2;
+            if best.1 == at {
+                // The last trial is the best: the world holds its evaluation already.
+                (r_new, f_new) = last;
+            } else {
+                add_step(world, &b, du_load, best.1 - at);
+                (r_new, f_new) = evaluate(world);
+            }
         }
         // Energy norm of the new residual along the last correction (no lag: the test applies
         // to the iterate just computed).
