@@ -98,11 +98,12 @@ impl DissipationConstraint {
     }
 }
 
-/// A Newton phase whose best relative residual has not halved for this many iterations has
-/// stagnated and ends (the stall rule may still accept its best iterate). Measured on the DNT
-/// cases: a secant phase that converges halves its residual every 10–25 iterations, while one
-/// that cannot converge sits within a factor 2 of its level (1e-2 to 1) to the phase's iteration
-/// limit of 100.
+/// A Newton phase whose relative residual has not halved for this many iterations has stagnated
+/// and ends. Measured on the DNT cases: a secant phase that converges halves its residual every
+/// 10–25 iterations, while one that cannot converge sits within a factor 2 of its level (1e-2 to
+/// 1) to the phase's iteration limit of 100. The rule is off in relaxation and rupture steps
+/// (pseudo-time steps after a failure at the smallest step), whose last failure ends the run:
+/// there a phase gets every iteration it is allowed.
 pub const STAGNATION_ITERATIONS: usize = 30;
 
 /// Marker of a Newton failure under dissipation control that asks the stepper for a displacement
@@ -757,7 +758,9 @@ fn newton_iterations(
     let mut last_energy = 0.0;
     // Iteration at which this phase last improved the best iterate (the stall rule's candidate).
     let mut best_at: Option<usize> = None;
-    // The stagnation rule: the residual level at the last halving, and its iteration.
+    // The stagnation rule (not in relaxation or rupture steps): the residual level at the last
+    // halving, and its iteration.
+    let stagnation = !world.resource::<crate::resources::LoadState>().pseudo_time_step;
     let mut halving: Option<(f64, usize)> = None;
     loop {
         let rn = norm(&r);
@@ -845,7 +848,7 @@ fn newton_iterations(
                 return Ok((iters, rel));
             }
         }
-        if let Some((level, at)) = halving.filter(|h| iters >= h.1 + STAGNATION_ITERATIONS) {
+        if let Some((level, at)) = halving.filter(|h| stagnation && iters >= h.1 + STAGNATION_ITERATIONS) {
             return Err((
                 iters,
                 format!(
