@@ -351,7 +351,6 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 // At held U (no push) the step does no work: what it releases beyond the laws is
                 // the dynamic release. A rupture step loads, and its balance is checked.
                 l.unstable_step = push == 0.0;
-                l.pseudo_time_step = true;
             }
             let control = if push > 0.0 { "rupture" } else { "relaxation" };
             let result = attempt_increment(world, control, &case, &mut on_increment);
@@ -359,7 +358,6 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 let mut l = world.resource_mut::<LoadState>();
                 l.pseudo_dt = 0.0;
                 l.unstable_step = false;
-                l.pseudo_time_step = false;
             }
             match result {
                 Err(eq) => {

@@ -180,9 +180,6 @@ pub struct LoadState {
     /// The increment is a relaxation or rupture step (held U after an unstable failure at the
     /// smallest step): what it releases beyond the laws is booked as the dynamic release.
     pub unstable_step: bool,
-    /// The increment is a relaxation or a rupture step (pseudo-time steps after a failure at the
-    /// smallest step; its last failure ends the run).
-    pub pseudo_time_step: bool,
 }
 
 /// Outcome of the last equilibrium attempt.

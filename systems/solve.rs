@@ -98,14 +98,6 @@ impl DissipationConstraint {
     }
 }
 
-/// A Newton phase whose relative residual has not halved for this many iterations has stagnated
-/// and ends. Measured on the DNT cases: a secant phase that converges halves its residual every
-/// 10–25 iterations, while one that cannot converge sits within a factor 2 of its level (1e-2 to
-/// 1) to the phase's iteration limit of 100. The rule is off in relaxation and rupture steps
-/// (pseudo-time steps after a failure at the smallest step), whose last failure ends the run:
-/// there a phase gets every iteration it is allowed.
-pub const STAGNATION_ITERATIONS: usize = 30;
-
 /// Marker of a Newton failure under dissipation control that asks the stepper for a displacement
 /// step instead (the predictor found an elastic response).
 pub const FALLBACK_TO_DISPLACEMENT: &str = "dissipation predictor unusable (elastic response)";
@@ -758,10 +750,6 @@ fn newton_iterations(
     let mut last_energy = 0.0;
     // Iteration at which this phase last improved the best iterate (the stall rule's candidate).
     let mut best_at: Option<usize> = None;
-    // The stagnation rule (not in relaxation or rupture steps): the residual level at the last
-    // halving, and its iteration.
-    let stagnation = !world.resource::<crate::resources::LoadState>().pseudo_time_step;
-    let mut halving: Option<(f64, usize)> = None;
     loop {
         let rn = norm(&r);
         if !rn.is_finite() {
@@ -773,10 +761,6 @@ fn newton_iterations(
         let scale = world.resource::<LastResidual>().1;
         let rel = rn / fref.max(0.1 * scale).max(1e-12);
         world.resource_mut::<LastResidual>().0 = rel;
-        match halving {
-            Some((level, _)) if rel > 0.5 * level => {}
-            _ => halving = Some((rel, iters)),
-        }
         // Under dissipation control the constraint must hold too (to 1 % of τ): the committed
         // state is itself an equilibrium, and the increment has to move off it.
         let constraint_ok = arc.is_none_or(|c| {
@@ -847,15 +831,6 @@ fn newton_iterations(
             if let Some(rel) = accept_best(world, s) {
                 return Ok((iters, rel));
             }
-        }
-        if let Some((level, at)) = halving.filter(|h| stagnation && iters >= h.1 + STAGNATION_ITERATIONS) {
-            return Err((
-                iters,
-                format!(
-                    "Newton stagnated: the relative residual ({rel:.3e}) has not halved from {level:.3e} \
-                     since iteration {at}"
-                ),
-            ));
         }
         if iters >= s.max_iterations {
             return Err((
