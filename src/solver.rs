@@ -191,36 +191,26 @@ impl LinearSolver {
 
     /// Solves A x = b in place (`x` holds b on entry); checks the residual and falls back to LU.
     pub fn solve(&mut self, values: &[f64], x: &mut [f64]) -> Result<(), SolveError> {
-        let n = x.len();
-        self.solve_columns(values, x, n)
-    }
-
-    /// Solves for the columns of the column-major `cols` (each of length `n`) in place.
-    fn solve_columns(&mut self, values: &[f64], cols: &mut [f64], n: usize) -> Result<(), SolveError> {
         let t0 = std::time::Instant::now();
-        let b = cols.to_vec();
-        let ok = |s: &Self, x: &[f64]| {
-            x.chunks(n)
-                .zip(b.chunks(n))
-                .all(|(xc, bc)| s.acceptable(values, bc, xc))
-        };
-        self.solve_raw(cols, n);
-        let mut good = ok(self, cols);
-        if !self.use_lu && !good {
+        let b = x.to_vec();
+        self.solve_raw(x);
+        let mut ok = self.acceptable(values, &b, x);
+        if !self.use_lu && !ok {
             self.factorize_lu(values)?;
-            cols.copy_from_slice(&b);
-            self.solve_raw(cols, n);
-            good = ok(self, cols);
+            x.copy_from_slice(&b);
+            self.solve_raw(x);
+            ok = self.acceptable(values, &b, x);
         }
-        if !good {
+        if !ok {
             return Err(SolveError::Singular("solution not finite or residual too large".into()));
         }
         self.times.solve = t0.elapsed().as_secs_f64();
         Ok(())
     }
 
-    fn solve_raw(&mut self, cols: &mut [f64], n: usize) {
-        let mat = MatMut::from_column_major_slice_mut(cols, n, cols.len() / n);
+    fn solve_raw(&mut self, x: &mut [f64]) {
+        let n = x.len();
+        let mat = MatMut::from_column_major_slice_mut(x, n, 1);
         if self.use_lu {
             self.lu.as_ref().expect("LU factorized").solve_in_place(mat);
         } else {
