@@ -490,6 +490,12 @@ pub struct SolverConfig {
     /// Largest number of damage/re-equilibration rounds at one load level (-). Default 50.
     #[serde(default = "default_rounds")]
     pub max_damage_rounds: usize,
+    /// End a Newton phase whose iterate comes back to one of its last 32 iterates to within
+    /// 1e-9 of the largest displacement, with no iterate of that cycle under the stall
+    /// tolerance: it would fail at its iteration limit (counted in `summary.json`,
+    /// `cycles_ended`, `cycle_iterations_saved`). Default true.
+    #[serde(default = "default_true")]
+    pub cycle_check: bool,
 }
 
 fn default_rtol() -> f64 {
@@ -524,6 +530,7 @@ impl Default for SolverConfig {
             max_iterations: default_max_iter(),
             easy_iterations: default_easy(),
             line_search: true,
+            cycle_check: true,
             stall_tolerance: None,
             viscosity: 0.0,
             relaxation_steps: 0,

@@ -610,10 +610,13 @@ fn last_reaction_force(world: &World) -> f64 {
         .unwrap_or(0.0)
 }
 
-/// An easy increment: at most `solver.easy_iterations` Newton iterations per damage round.
+/// An easy increment: at most `solver.easy_iterations` Newton iterations per damage round. The
+/// iterations that phases ended at a cycle would still have taken count too
+/// ([`crate::systems::solve::CycleSavings`]): the step control is that of the full iteration.
 fn easy_increment(world: &World, case: &CaseConfig) -> bool {
     let eq = world.resource::<Equilibrium>();
-    eq.iterations <= case.solver.easy_iterations * eq.rounds.max(1)
+    let skipped = world.resource::<crate::systems::solve::CycleSavings>().attempt;
+    eq.iterations + skipped <= case.solver.easy_iterations * eq.rounds.max(1)
 }
 
 /// Books a converged dissipation-controlled step of size τ in [`PathFollowingStats`].

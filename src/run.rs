@@ -114,6 +114,11 @@ pub struct Summary {
     pub peak_memory_mib: f64,
     /// Newton attempts accepted by the stall rule (`solver.stall_tolerance`).
     pub stalled_attempts: usize,
+    /// Newton phases ended at a cycle (an iterate came back to an earlier one to within
+    /// rounding), and the iterations they would still have taken to their limit.
+    pub cycles_ended: usize,
+    /// See `cycles_ended`.
+    pub cycle_iterations_saved: usize,
     /// Relaxation steps at fixed U taken (`solver.relaxation_steps`).
     pub relaxation_steps: usize,
     /// Rupture steps taken (viscous ΔU_min steps through a fibre-rupture cascade).
@@ -238,6 +243,8 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
                 .fold(0.0, f64::max)
         },
         stalled_attempts: world.resource::<crate::systems::solve::StalledIncrements>().0,
+        cycles_ended: world.resource::<crate::systems::solve::CycleSavings>().phases,
+        cycle_iterations_saved: world.resource::<crate::systems::solve::CycleSavings>().iterations,
         relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,
         rupture_steps: world.resource::<crate::pipeline::RuptureSteps>().0,
         path_following: *world.resource::<crate::pipeline::PathFollowingStats>(),

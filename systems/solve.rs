@@ -28,6 +28,71 @@ pub struct BestIterate {
     pub applied: f64,
 }
 
+/// Work saved by ending Newton phases that entered a cycle ([`CycleWatch`]): the iterations
+/// such a phase would still have taken to its iteration limit, per attempt and over the run.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct CycleSavings {
+    /// Iterations saved in the current attempt (reset by [`solve_equilibrium`]).
+    pub attempt: usize,
+    /// Phases ended at a cycle over the run.
+    pub phases: usize,
+    /// Iterations saved over the run.
+    pub iterations: usize,
+}
+
+/// Detects a Newton phase caught in a cycle. From its second iteration on, a phase's next
+/// iterate is a function of the current one, (u, U) ↦ (u', U'): the tangent, the correction,
+/// the line search and the backtracking are all computed from the state that the evaluation at
+/// (u, U) leaves. An iterate that comes back exactly to an earlier one therefore repeats the
+/// same p iterates to the iteration limit: points hop between the branches of their laws
+/// (loading and unloading, contact and opening) in a fixed sequence. In floating point the
+/// repeats are not exact, and cycles also attract: measured on the short DNT (every return of
+/// an iterate to its closest predecessor in the phase), 32 returns came to 1e-17 to 1e-13 mm,
+/// the rounding of a repeat, and the rest formed a continuum from 1e-12 mm up, among them
+/// cycles closing in geometrically (the distance halving at each iteration while the residual
+/// stays at 1). A return to within [`CycleWatch::TOLERANCE`] of max |u| is taken as a cycle;
+/// that is a choice, not a proof: on the short DNT the run's path is the same bit for bit with
+/// and without the check (`tests/dnt_load_drop.rs`). Keeps copies of the last
+/// [`CycleWatch::WINDOW`] iterates (periods up to that length are caught).
+struct CycleWatch {
+    /// (iteration, relative residual, U, u) of the last iterates, oldest first.
+    entries: std::collections::VecDeque<(usize, f64, f64, Vec<f64>)>,
+}
+
+impl CycleWatch {
+    /// Longest period detected.
+    const WINDOW: usize = 32;
+    /// A return closer than this fraction of max |u| (and of |U|) counts as a repeat.
+    const TOLERANCE: f64 = 1e-9;
+
+    fn new() -> Self {
+        Self {
+            entries: std::collections::VecDeque::with_capacity(Self::WINDOW),
+        }
+    }
+
+    /// The earlier iterate that (u, U) returns to, if any: its iteration and its position.
+    fn find(&self, u: &[f64], applied: f64) -> Option<(usize, usize)> {
+        let scale = u.iter().fold(applied.abs(), |m, x| m.max(x.abs()));
+        let tol = Self::TOLERANCE * scale;
+        self.entries.iter().enumerate().find_map(|(pos, e)| {
+            let close = (e.2 - applied).abs() <= tol && e.3.iter().zip(u).all(|(a, b)| (a - b).abs() <= tol);
+            close.then_some((e.0, pos))
+        })
+    }
+
+    fn push(&mut self, iter: usize, rel: f64, u: &[f64], applied: f64) {
+        let mut buf = if self.entries.len() == Self::WINDOW {
+            self.entries.pop_front().map(|e| e.3).unwrap_or_default()
+        } else {
+            Vec::with_capacity(u.len())
+        };
+        buf.clear();
+        buf.extend_from_slice(u);
+        self.entries.push_back((iter, rel, applied, buf));
+    }
+}
+
 /// Set by damage systems when they changed the model (rupture, new cracks): triggers another
 /// equilibrium at the same load.
 #[derive(Resource, Clone, Copy, Debug, Default)]
@@ -122,6 +187,7 @@ pub fn solve_equilibrium(world: &mut World) {
             if viscous { settings.viscosity / dt } else { 0.0 };
     }
     let mut eq = Equilibrium::default();
+    world.resource_mut::<CycleSavings>().attempt = 0;
     let arc = {
         let l = world.resource::<crate::resources::LoadState>();
         let load = &world.resource::<Case>().0.load;
@@ -703,6 +769,50 @@ fn newton(
     r
 }
 
+/// Ends a phase whose iterate `k` returns to iterate `j` (at `pos` in the watch) with the outcome
+/// the loop of [`newton_iterations`] would reach: no iterate of the cycle converged or comes
+/// under the stall tolerance, so the stall rule fires at iteration b + 6 if the phase found its
+/// best iterate at b, else the phase fails at the iteration limit, in the state of the cycle's
+/// iterate it would stop at (restored and re-evaluated). The iterations saved go to
+/// [`CycleSavings`]; the load stepper's "easy increment" rule counts them as taken.
+fn end_cycle(
+    world: &mut World,
+    s: &crate::config::SolverConfig,
+    cycle: &CycleWatch,
+    k: usize,
+    j: usize,
+    pos: usize,
+    best_at: Option<usize>,
+) -> Result<(usize, f64), (usize, String)> {
+    let period = k - j;
+    let limit = s.max_iterations;
+    let stall_at = best_at.map(|b| (b + 6).max(k)).filter(|&i| i <= limit);
+    let nominal = stall_at.unwrap_or(limit.max(k));
+    {
+        let mut c = world.resource_mut::<CycleSavings>();
+        c.attempt += nominal - k;
+        c.phases += 1;
+        c.iterations += nominal - k;
+    }
+    if stall_at.is_some() {
+        if let Some(rel) = accept_best(world, s) {
+            return Ok((k, rel));
+        }
+    }
+    let (_, rel, applied, u) = &cycle.entries[pos + (limit.max(k) - j) % period];
+    world.resource_mut::<Dofs>().u.copy_from_slice(u);
+    world.resource_mut::<crate::resources::LoadState>().applied = *applied;
+    evaluate(world);
+    world.resource_mut::<LastResidual>().0 = *rel;
+    Err((
+        k,
+        format!(
+            "Newton did not converge in {limit} iterations (relative residual {rel:.3e}; a cycle of period {period} \
+             from iteration {j}, ended at {k})"
+        ),
+    ))
+}
+
 /// The iterations of [`newton`] (the border terms are assembled while `arc` is set).
 fn newton_iterations(
     world: &mut World,
@@ -750,6 +860,7 @@ fn newton_iterations(
     let mut last_energy = 0.0;
     // Iteration at which this phase last improved the best iterate (the stall rule's candidate).
     let mut best_at: Option<usize> = None;
+    let mut cycle = CycleWatch::new();
     loop {
         let rn = norm(&r);
         if !rn.is_finite() {
@@ -824,6 +935,23 @@ fn newton_iterations(
         }
         if rel > 1e12 {
             return Err((iters, format!("Newton diverged (relative residual {rel:.3e})")));
+        }
+        // A cycle: end the phase now with the outcome the iterations would reach.
+        if iters >= 1 && s.cycle_check {
+            let found = {
+                let u = &world.resource::<Dofs>().u;
+                cycle.find(u, world.resource::<crate::resources::LoadState>().applied)
+            };
+            if let Some((j, pos)) = found {
+                // Only when no iterate of the cycle is under the stall tolerance: otherwise the
+                // stall rule ends the phase within six iterations, on its best iterate.
+                let tol = s.stall_tolerance.unwrap_or(0.0);
+                if cycle.entries.iter().skip(pos).all(|e| e.1 > tol) {
+                    return end_cycle(world, s, &cycle, iters, j, pos, best_at);
+                }
+            }
+            let u = &world.resource::<Dofs>().u;
+            cycle.push(iters, rel, u, world.resource::<crate::resources::LoadState>().applied);
         }
         // A phase that cycles (points hopping between two branches of a law) without improving
         // the best iterate for six iterations ends early with the stall rule.
@@ -909,5 +1037,36 @@ fn newton_iterations(
         last_energy = (alpha * s0).abs();
         r = r_new;
         fref = f_new;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CycleWatch;
+
+    /// A period-3 sequence of iterates with rounding noise is caught at its first return, with
+    /// the position of the iterate it returns to; a return farther than the tolerance is not.
+    #[test]
+    fn cycle_watch_finds_returns_within_tolerance_only() {
+        let base = [vec![0.3, -0.1, 0.2], vec![0.31, -0.1, 0.2], vec![0.3, -0.12, 0.25]];
+        let mut w = CycleWatch::new();
+        for (k, u) in base.iter().enumerate() {
+            assert!(w.find(u, 0.5).is_none());
+            w.push(k + 1, 1.0, u, 0.5);
+        }
+        // back to iterate 2 (position 1) to 1e-16 mm: a cycle of period 3
+        let back = vec![0.31 + 1e-16, -0.1, 0.2];
+        assert_eq!(w.find(&back, 0.5), Some((2, 1)));
+        // 1e-6 mm off (above 1e-9 of max |u| = 0.5 mm): not a return
+        let off = vec![0.31 + 1e-6, -0.1, 0.2];
+        assert_eq!(w.find(&off, 0.5), None);
+        // a different U is not a return either
+        assert_eq!(w.find(&back, 0.5 + 1e-6), None);
+        // the window keeps the last 32 iterates
+        for k in 0..CycleWatch::WINDOW {
+            w.push(10 + k, 1.0, &[k as f64, 0.0, 0.0], 0.5);
+        }
+        assert_eq!(w.find(&base[0], 0.5), None);
+        assert_eq!(w.entries.len(), CycleWatch::WINDOW);
     }
 }

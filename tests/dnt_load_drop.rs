@@ -37,6 +37,9 @@
 //!   `FibreRupture` components, each listed once, in the increment whose `fibre_ruptures` count
 //!   (history.csv) includes it, with a triggering fibre strain above εf = 3.5 % (DESIGN.md 3.5),
 //!   the releases summing to the booked `rupture_energy_mj` (relative 1e-9).
+//! * Newton phases ended at a cycle (`solver.cycle_check`, `systems/solve.rs` `CycleWatch`): the
+//!   run without the check follows the same path bit for bit (every history column but the
+//!   iterations and the wall time). Measured: 4 phases ended, 72 iterations saved.
 //! * Energy: |W − U − D − R|/W ≤ 1 % in every increment (DESIGN.md 5), the dynamic release R
 //!   never negative and never falling (a step at held U does no work, so U + D cannot rise), and
 //!   the booked rupture release positive.
@@ -238,4 +241,32 @@ fn the_ligament_ruptures_and_the_load_drops() {
     assert_eq!(at_mm, u_peak, "the unstable rupture starts from the peak");
     assert_eq!(rows2.len(), ipk + 1);
     assert_eq!(rows2[ipk].nominal_stress_mpa, peak);
+
+    // Without the cycle check (`solver.cycle_check = false`) the same path, bit for bit: every
+    // history column but the iterations and the wall time; the check only ends Newton phases
+    // that cycle to their limit, and it counts what it saved.
+    let mut full = c.clone();
+    full.solver.cycle_check = false;
+    let o3 = run_case(&full, &RunOptions::in_memory(1), |_| {}).expect("run");
+    let rows3 = &o3.world.resource::<History>().rows;
+    assert_eq!(o3.termination, o.termination);
+    assert_eq!(rows3.len(), rows.len());
+    let strip = |r: &afem::resources::Measures| {
+        let mut r = r.clone();
+        r.newton_iterations = 0;
+        r.wall_time_s = 0.0;
+        afem::output::history_row(&r, 0)
+    };
+    for (k, (a, b)) in rows.iter().zip(rows3).enumerate() {
+        assert_eq!(strip(a), strip(b), "row {k}: the path moved with the cycle check");
+    }
+    println!(
+        "cycle check: {} phases ended, {} iterations saved; {} against {} iterations in converged increments",
+        o.summary.cycles_ended,
+        o.summary.cycle_iterations_saved,
+        o.summary.newton_iterations,
+        o3.summary.newton_iterations
+    );
+    assert_eq!(o3.summary.cycles_ended, 0);
+    assert!(o.summary.cycles_ended > 0, "this case has cycling phases (measured: 4)");
 }
