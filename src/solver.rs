@@ -63,8 +63,6 @@ pub struct LinearSolver {
     l_values: Vec<f64>,
     factor_mem: MemBuffer,
     solve_mem: MemBuffer,
-    /// Scratch of the second solve of [`LinearSolver::solve_pair`].
-    solve_mem2: MemBuffer,
     lu_symbolic: Option<SymbolicLu<usize>>,
     /// Full (both triangles) pattern for LU, and for each of its entries the index of the stored
     /// lower-triangle value it mirrors (built on the first fallback).
@@ -99,15 +97,12 @@ impl LinearSolver {
                 .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
             .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
-        let solve_mem2 = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
-            .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         Ok(Self {
             pattern,
             symbolic,
             l_values,
             factor_mem,
             solve_mem,
-            solve_mem2,
             lu_symbolic: None,
             lu_full: None,
             lu: None,
@@ -213,64 +208,6 @@ impl LinearSolver {
         Ok(())
     }
 
-    /// Solves A x = b and A y = c with the current factorization, the two triangular solves (and
-    /// their residual checks) side by side on the compute pool: each is the same one-column solve
-    /// as [`LinearSolver::solve`], so the results are bit for bit those of two calls in turn, for
-    /// any thread count. A failed check falls back as two calls in turn would: LU for the first
-    /// and then the second, or for the second only.
-    pub fn solve_pair(&mut self, values: &[f64], x: &mut [f64], y: &mut [f64]) -> Result<(), SolveError> {
-        if self.use_lu {
-            self.solve(values, x)?;
-            let t = self.times.solve;
-            self.solve(values, y)?;
-            self.times.solve += t;
-            return Ok(());
-        }
-        let t0 = std::time::Instant::now();
-        let (bx, by) = (x.to_vec(), y.to_vec());
-        let (ok_x, ok_y) = {
-            let (symbolic, l_values, pattern) = (&self.symbolic, &self.l_values[..], self.pattern.as_ref());
-            let (mem_x, mem_y) = (&mut self.solve_mem, &mut self.solve_mem2);
-            let one = |v: &mut [f64], b: &[f64], mem: &mut MemBuffer| -> bool {
-                let n = v.len();
-                LdltRef::new(symbolic, l_values).solve_in_place_with_conj(
-                    Conj::No,
-                    MatMut::from_column_major_slice_mut(v, n, 1),
-                    Par::Seq,
-                    MemStack::new(mem),
-                );
-                acceptable_in(pattern, values, b, v)
-            };
-            let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
-            let (xr, yr) = (&mut *x, &mut *y);
-            let one = &one;
-            let mut oks = pool.scope(|scope| {
-                let (bx, by) = (&bx, &by);
-                scope.spawn(async move { one(xr, bx, mem_x) });
-                scope.spawn(async move { one(yr, by, mem_y) });
-            });
-            let ok_y = oks.pop().unwrap_or(false);
-            let ok_x = oks.pop().unwrap_or(false);
-            (ok_x, ok_y)
-        };
-        if !ok_x {
-            // As in turn: x falls back to LU, and y is solved with it.
-            x.copy_from_slice(&bx);
-            y.copy_from_slice(&by);
-            self.solve(values, x)?;
-            let t = t0.elapsed().as_secs_f64();
-            self.solve(values, y)?;
-            self.times.solve += t;
-            return Ok(());
-        }
-        if !ok_y {
-            y.copy_from_slice(&by);
-            self.solve(values, y)?;
-        }
-        self.times.solve = t0.elapsed().as_secs_f64();
-        Ok(())
-    }
-
     fn solve_raw(&mut self, x: &mut [f64]) {
         let n = x.len();
         let mat = MatMut::from_column_major_slice_mut(x, n, 1);
@@ -287,28 +224,17 @@ impl LinearSolver {
     }
 
     fn acceptable(&self, values: &[f64], b: &[f64], x: &[f64]) -> bool {
-        acceptable_in(self.pattern.as_ref(), values, b, x)
+        if !x.iter().all(|v| v.is_finite()) {
+            return false;
+        }
+        // r = b − A x, A symmetric from its lower triangle.
+        let mut ax = vec![0.0; b.len()];
+        crate::assembly::lower_symmetric_mul_add(self.pattern.col_ptr(), self.pattern.row_idx(), values, x, &mut ax);
+        let r: Vec<f64> = b.iter().zip(&ax).map(|(bi, ai)| bi - ai).collect();
+        let nb = b.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let nr = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        nr <= Self::RESIDUAL_LIMIT * nb.max(f64::MIN_POSITIVE)
     }
-}
-
-/// Whether `x` solves A x = b well enough: finite, and ‖b − A x‖ ≤
-/// [`LinearSolver::RESIDUAL_LIMIT`] ‖b‖ (A symmetric, from its lower triangle `values` on
-/// `pattern`).
-fn acceptable_in(
-    pattern: faer::sparse::SymbolicSparseColMatRef<'_, usize>,
-    values: &[f64],
-    b: &[f64],
-    x: &[f64],
-) -> bool {
-    if !x.iter().all(|v| v.is_finite()) {
-        return false;
-    }
-    let mut ax = vec![0.0; b.len()];
-    crate::assembly::lower_symmetric_mul_add(pattern.col_ptr(), pattern.row_idx(), values, x, &mut ax);
-    let r: Vec<f64> = b.iter().zip(&ax).map(|(bi, ai)| bi - ai).collect();
-    let nb = b.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let nr = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-    nr <= LinearSolver::RESIDUAL_LIMIT * nb.max(f64::MIN_POSITIVE)
 }
 
 #[cfg(test)]
@@ -368,54 +294,5 @@ mod tests {
         for (xi, e) in x.iter().zip([2.0, 1.0, 2.0]) {
             assert!((xi - e).abs() < 1e-12, "{x:?}");
         }
-        // The pair of solves takes the same fallback and gives the same solutions.
-        let mut s2 = LinearSolver::new(&p, SolverCounters::default()).unwrap();
-        s2.factorize(&vals).unwrap();
-        let (mut a, mut b) = (vec![1.0, 2.0, 4.0], vec![2.0, 0.0, 0.0]);
-        s2.solve_pair(&vals, &mut a, &mut b).unwrap();
-        assert_eq!(a, x);
-        for (bi, e) in b.iter().zip([0.0, 2.0, 0.0]) {
-            assert!((bi - e).abs() < 1e-12, "{b:?}");
-        }
-    }
-
-    /// The pair of solves side by side against two solves in turn, on an indefinite 2-D
-    /// Laplacian-like matrix (60 × 60 grid, one negative pivot): the same bits.
-    #[test]
-    fn solve_pair_is_bit_identical_to_two_solves() {
-        let m = 60;
-        let n = m * m;
-        let map = DofMap::new(n, &[]);
-        let mut elems: Vec<[usize; 2]> = Vec::new();
-        for j in 0..m {
-            for i in 0..m {
-                if i + 1 < m {
-                    elems.push([i + m * j, i + 1 + m * j]);
-                }
-                if j + 1 < m {
-                    elems.push([i + m * j, i + m * (j + 1)]);
-                }
-            }
-        }
-        let p = SparsePattern::build(&map, elems.iter().map(|e| &e[..]));
-        let mut vals = vec![0.0; p.nnz()];
-        for j in 0..n {
-            for k in p.col_ptr[j]..p.col_ptr[j + 1] {
-                vals[k] = if p.row_idx[k] == j { 4.1 } else { -1.0 };
-            }
-        }
-        vals[p.find(77, 77).unwrap()] = -3.0;
-        let mut s = LinearSolver::new(&p, SolverCounters::default()).unwrap();
-        s.factorize(&vals).unwrap();
-        let b1: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 / 101.0 - 0.5).collect();
-        let b2: Vec<f64> = (0..n).map(|i| ((i * 104729) % 97) as f64 / 97.0).collect();
-        let (mut x1, mut x2) = (b1.clone(), b2.clone());
-        s.solve(&vals, &mut x1).unwrap();
-        s.solve(&vals, &mut x2).unwrap();
-        let (mut y1, mut y2) = (b1, b2);
-        s.solve_pair(&vals, &mut y1, &mut y2).unwrap();
-        assert!(x1.iter().zip(&y1).all(|(a, b)| a.to_bits() == b.to_bits()));
-        assert!(x2.iter().zip(&y2).all(|(a, b)| a.to_bits() == b.to_bits()));
-        assert_eq!(s.counters.lu_fallbacks, 0);
     }
 }

@@ -556,18 +556,11 @@ fn bordered_step(
     mode: BorderedStep,
 ) -> Result<f64, String> {
     let (u, p) = load_point(world);
+    linear_solve(world, x)?;
     if mode == BorderedStep::FixedU {
-        linear_solve(world, x)?;
         return Ok(0.0);
     }
-    // K_ff a = −r_f and K_ff b = −K_fp û with one factorization, the two solves side by side.
-    factorize_tangent(world)?;
-    let mut w = world.resource::<GlobalSystem>().border_rhs.clone();
-    solve_pair(world, x, &mut w)?;
-    let kt = {
-        let sys = world.resource::<GlobalSystem>();
-        sys.border_kuu - dot(&sys.border_rhs, &w)
-    };
+    let (w, kt) = condensed_tangent(world)?;
     let border_x = dot(&world.resource::<GlobalSystem>().border_rhs, x);
     let den = 0.5 * (c.p0 - c.lever * kt);
     let g = c.residual(u, p);
@@ -610,18 +603,6 @@ fn solve_again(world: &mut World, b: &mut [f64]) -> Result<(), String> {
     let sys = &mut *sys;
     let solver = sys.solver.as_mut().ok_or("no symbolic factorization")?;
     solver.solve(&sys.values, b).map_err(|e| e.to_string())?;
-    let sol = solver.times.solve;
-    world.resource_mut::<StageTimers>().solve += sol;
-    Ok(())
-}
-
-/// Solves K x = b and K y = c with the factorization of the last [`factorize_tangent`], side by
-/// side ([`crate::solver::LinearSolver::solve_pair`]: the same bits as two solves in turn).
-fn solve_pair(world: &mut World, x: &mut [f64], y: &mut [f64]) -> Result<(), String> {
-    let mut sys = world.resource_mut::<GlobalSystem>();
-    let sys = &mut *sys;
-    let solver = sys.solver.as_mut().ok_or("no symbolic factorization")?;
-    solver.solve_pair(&sys.values, x, y).map_err(|e| e.to_string())?;
     let sol = solver.times.solve;
     world.resource_mut::<StageTimers>().solve += sol;
     Ok(())
