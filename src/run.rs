@@ -114,8 +114,8 @@ pub struct Summary {
     pub peak_memory_mib: f64,
     /// Newton attempts accepted by the stall rule (`solver.stall_tolerance`).
     pub stalled_attempts: usize,
-    /// Newton phases ended at a cycle (an iterate came back to an earlier one to within
-    /// rounding), and the iterations they would still have taken to their limit.
+    /// Newton phases ended at a cycle (an iterate came back to within 1e-9 of max |u| of an
+    /// earlier one of the phase), and the iterations they would still have taken to their limit.
     pub cycles_ended: usize,
     /// See `cycles_ended`.
     pub cycle_iterations_saved: usize,

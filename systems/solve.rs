@@ -938,20 +938,18 @@ fn newton_iterations(
         }
         // A cycle: end the phase now with the outcome the iterations would reach.
         if iters >= 1 && s.cycle_check {
-            let found = {
-                let u = &world.resource::<Dofs>().u;
-                cycle.find(u, world.resource::<crate::resources::LoadState>().applied)
-            };
-            if let Some((j, pos)) = found {
-                // Only when no iterate of the cycle is under the stall tolerance: otherwise the
-                // stall rule ends the phase within six iterations, on its best iterate.
-                let tol = s.stall_tolerance.unwrap_or(0.0);
-                if cycle.entries.iter().skip(pos).all(|e| e.1 > tol) {
-                    return end_cycle(world, s, &cycle, iters, j, pos, best_at);
-                }
-            }
+            let applied = world.resource::<crate::resources::LoadState>().applied;
             let u = &world.resource::<Dofs>().u;
-            cycle.push(iters, rel, u, world.resource::<crate::resources::LoadState>().applied);
+            // Only when no iterate of the cycle is under the stall tolerance: otherwise the stall
+            // rule ends the phase within six iterations, on its best iterate.
+            let tol = s.stall_tolerance.unwrap_or(0.0);
+            let cycling = cycle
+                .find(u, applied)
+                .filter(|&(_, pos)| cycle.entries.iter().skip(pos).all(|e| e.1 > tol));
+            match cycling {
+                Some((j, pos)) => return end_cycle(world, s, &cycle, iters, j, pos, best_at),
+                None => cycle.push(iters, rel, u, applied),
+            }
         }
         // A phase that cycles (points hopping between two branches of a law) without improving
         // the best iterate for six iterations ends early with the stall rule.
