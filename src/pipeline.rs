@@ -8,7 +8,7 @@
 //! Increment schedule (one per load level)          NewtonIteration schedule (one per iterate)
 //!   Stage::ApplyLoad     apply_load                  NewtonStage::Prepare   rebuild_pattern
 //!   Stage::Equilibrium   solve_equilibrium ──runs──▶ NewtonStage::Evaluate  assemble_plies, assemble_segments, assemble_interfaces
-//!   Stage::Measure       measure_response            NewtonStage::Scatter   scatter_residual
+//!   Stage::Measure       measure_response (if conv.)  NewtonStage::Scatter   scatter_residual
 //!   Stage::Commit        commit_state    (if converged)
 //!   Stage::Log           log_history, log_crack_pattern, log_ruptures, log_rerun (if converged)
 //!                                                  TangentAssembly schedule (before a factorization)
@@ -102,7 +102,7 @@ pub fn add_schedules(world: &mut World) {
         (
             Stage::ApplyLoad,
             Stage::Equilibrium,
-            Stage::Measure,
+            Stage::Measure.run_if(converged),
             Stage::Commit.run_if(converged),
             Stage::Log.run_if(converged),
         )

@@ -670,6 +670,7 @@ fn newton_with_fallback(
         u: Vec::new(),
         applied: applied0,
     });
+    debug_phase("consistent");
     let (it1, msg) = match newton(world, s, predictor, arc) {
         Ok(r) => return Ok(r),
         Err(e) => e,
@@ -689,6 +690,7 @@ fn newton_with_fallback(
     relaxed.residual_tolerance = s.residual_tolerance.max(1e-4);
     relaxed.energy_tolerance = s.energy_tolerance.max(1e-6);
     world.resource_mut::<crate::resources::TangentMode>().secant = true;
+    debug_phase("secant");
     let r = newton(world, &relaxed, predictor, arc);
     world.resource_mut::<crate::resources::TangentMode>().secant = false;
     let (it2, rel2) = match r {
@@ -707,6 +709,7 @@ fn newton_with_fallback(
     let u1 = world.resource::<Dofs>().u.clone();
     let applied1 = world.resource::<crate::resources::LoadState>().applied;
     let trials1 = save_trials(world);
+    debug_phase("finish");
     match newton(world, s, false, arc) {
         Ok((it3, rel)) => Ok((it1 + it2 + it3, rel)),
         Err((it3, _)) => {
@@ -716,6 +719,7 @@ fn newton_with_fallback(
             world.resource_mut::<crate::resources::TangentMode>().secant = true;
             let mut full = s.clone();
             full.max_iterations = 4 * s.max_iterations;
+            debug_phase("secant-full");
             let r = newton(world, &full, false, arc);
             world.resource_mut::<crate::resources::TangentMode>().secant = false;
             match r {
@@ -726,6 +730,13 @@ fn newton_with_fallback(
                 },
             }
         }
+    }
+}
+
+/// With `AFEM_DEBUG_NEWTON` set, names the Newton phase that starts (stderr).
+fn debug_phase(name: &str) {
+    if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+        eprintln!("phase {name}");
     }
 }
 
