@@ -496,6 +496,14 @@ pub struct SolverConfig {
     /// `cycles_ended`, `cycle_iterations_saved`). Default true.
     #[serde(default = "default_true")]
     pub cycle_check: bool,
+    /// In the steps at held U (the rupture step and relaxation, with `viscosity`), the viscous
+    /// traction acts on failed cohesive points as well. A fragment cut off by a failed crack, a
+    /// delaminated interface and a free edge has no other stiffness there, and its dofs fly off
+    /// (measured on the short DNT at le = 0.55 mm: a ghost dof of the 90° ply at the notch flank
+    /// jumped 0.8 mm per iterate and Newton cycled with period 5 at every pseudo-time step).
+    /// Default true.
+    #[serde(default = "default_true")]
+    pub viscous_failed_points: bool,
 }
 
 fn default_rtol() -> f64 {
@@ -531,6 +539,7 @@ impl Default for SolverConfig {
             easy_iterations: default_easy(),
             line_search: true,
             cycle_check: true,
+            viscous_failed_points: true,
             stall_tolerance: None,
             viscosity: 0.0,
             relaxation_steps: 0,

@@ -221,11 +221,18 @@ pub struct CohesiveMode {
     /// per unit area in the increment. The solver sets ζ = η / Δt with η = `solver.viscosity` and
     /// Δt = ΔU / U_max the increment's share of the loading (pseudo-time).
     pub viscosity: f64,
+    /// The viscous traction acts on failed points too (in every mode, opening and contact
+    /// alike). Set in the steps at held U (rupture and relaxation steps), where the viscous term
+    /// stands for the dynamics of an unstable drop: there a fragment between a failed crack, a
+    /// delaminated interface and a free edge has no other stiffness, and without the drag its
+    /// dofs fly off and Newton cycles (see `solver.viscous_failed_points`).
+    pub viscous_failed: bool,
 }
 
 /// Adds the viscous regularisation of [`CohesiveMode::viscosity`] to the tractions of a law
 /// response evaluated from `base` at `sep`, and records `sep` and the viscous energy in the new
-/// state. Returns the ζ applied (0 when off or failed), which the caller adds to each mode's
+/// state. Returns the ζ applied (0 when off, or failed without [`CohesiveMode::viscous_failed`]),
+/// which the caller adds to each mode's
 /// tangent.
 pub fn add_viscous(
     mode: CohesiveMode,
@@ -235,7 +242,7 @@ pub fn add_viscous(
 ) -> f64 {
     r.state.separation = sep;
     r.state.viscous_energy = base.viscous_energy;
-    if mode.viscosity > 0.0 && !r.state.failed {
+    if mode.viscosity > 0.0 && (!r.state.failed || mode.viscous_failed) {
         let z = mode.viscosity;
         let mut e = 0.0;
         for i in 0..3 {

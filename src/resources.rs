@@ -357,6 +357,9 @@ pub struct TangentMode {
     /// [`crate::element::CohesiveMode::sticky_failure`]). Off by default: on the DNT it let the
     /// overshoot of early iterates fail interface points for good (spurious delamination).
     pub sticky_failure: bool,
+    /// The viscous term acts on failed points too (see
+    /// [`crate::element::CohesiveMode::viscous_failed`]): set for the steps at held U.
+    pub viscous_failed: bool,
 }
 
 impl Default for TangentMode {
@@ -365,6 +368,7 @@ impl Default for TangentMode {
             secant: false,
             sticky_failure: false,
             viscosity: 0.0,
+            viscous_failed: false,
         }
     }
 }
@@ -376,6 +380,7 @@ impl TangentMode {
             secant: self.secant,
             sticky_failure: self.sticky_failure,
             viscosity: self.viscosity,
+            viscous_failed: self.viscous_failed,
         }
     }
 }

@@ -183,8 +183,11 @@ pub fn solve_equilibrium(world: &mut World) {
         // No viscosity under dissipation control: its ζ stiffens the tangent of every point that
         // has not failed above the secant stiffness, which the constraint reads as a snap-back.
         let viscous = settings.viscosity > 0.0 && dt > 0.0 && l.dissipation_step.is_none();
-        world.resource_mut::<crate::resources::TangentMode>().viscosity =
-            if viscous { settings.viscosity / dt } else { 0.0 };
+        // A step at held U (rupture or relaxation: the stepper sets the pseudo-time step).
+        let held = l.pseudo_dt > 0.0 && l.dissipation_step.is_none();
+        let mut mode = world.resource_mut::<crate::resources::TangentMode>();
+        mode.viscosity = if viscous { settings.viscosity / dt } else { 0.0 };
+        mode.viscous_failed = viscous && held && settings.viscous_failed_points;
     }
     let mut eq = Equilibrium::default();
     world.resource_mut::<CycleSavings>().attempt = 0;
@@ -733,6 +736,46 @@ fn newton_with_fallback(
     }
 }
 
+/// Debug output (`AFEM_DEBUG_NEWTON`): where the largest free residual component and the largest
+/// displacement change since the committed state are, as (ply, node position, component), ghost
+/// dofs named by the physical dof they copy.
+fn debug_where(world: &World, r: &[f64]) {
+    let dofs = world.resource::<Dofs>();
+    let mesh = world.resource::<crate::resources::MeshGeometry>();
+    let nn = mesh.mesh.nodes.len();
+    let name = |d: usize| {
+        let p = dofs.ghost_parent.get(&d).copied().unwrap_or(d);
+        let ghost = if p != d { "ghost of " } else { "" };
+        let xy = mesh.mesh.nodes[(p / 2) % nn];
+        format!(
+            "{ghost}ply {} ({:.2}, {:.2}) mm comp {}",
+            p / (2 * nn),
+            xy[0],
+            xy[1],
+            p % 2
+        )
+    };
+    let mut rmax = (0.0f64, 0usize);
+    for (d, &i) in dofs.map.free_index.iter().enumerate() {
+        if i != crate::assembly::NONE && r[i as usize].abs() > rmax.0 {
+            rmax = (r[i as usize].abs(), d);
+        }
+    }
+    let mut umax = (0.0f64, 0usize);
+    for (d, (u, uc)) in dofs.u.iter().zip(&dofs.u_committed).enumerate() {
+        if (u - uc).abs() > umax.0 {
+            umax = ((u - uc).abs(), d);
+        }
+    }
+    eprintln!(
+        "  largest |r| {:.3e} N at {}; largest |u - u_committed| {:.3e} mm at {}",
+        rmax.0,
+        name(rmax.1),
+        umax.0,
+        name(umax.1)
+    );
+}
+
 /// With `AFEM_DEBUG_NEWTON` set, names the Newton phase that starts (stderr).
 fn debug_phase(name: &str) {
     if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
@@ -933,6 +976,7 @@ fn newton_iterations(
                         .count()
                 })
                 .sum();
+            debug_where(world, &r);
             eprintln!(
                 "newton it {iters} rel {rel:.3e} fref {fref:.3e} failed interface pts {fi} segment pts {fs} of {ns} segs; \
                  loading interface pts {li} segment pts {ls}; failed segment pts in contact {contact}"

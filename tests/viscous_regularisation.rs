@@ -9,7 +9,9 @@
 //!   branch (relative 1e-5, the FD step error);
 //! * the element's viscous energy equals ½ ζ Σ_g w_g |Δ_g − Δ_c,g|² (1e-12), and it is included
 //!   in the dissipated energy;
-//! * a failed point carries no viscous traction;
+//! * a failed point carries no viscous traction, except in the steps at held U
+//!   (`CohesiveMode::viscous_failed`), where it carries exactly the viscous one (1e-12), with the
+//!   tangent checked by finite differences (relative 1e-5);
 //! * ζ = 0 changes nothing (bit-identical forces).
 
 use afem::cohesive::{CohesivePoint, ModeLaw, YangCoxLaw};
@@ -34,15 +36,19 @@ struct Out {
 }
 
 fn eval(u: &[f64; 16], committed: &[CohesivePoint], z: f64) -> Out {
+    let mode = CohesiveMode {
+        viscosity: z,
+        ..Default::default()
+    };
+    eval_mode(u, committed, mode)
+}
+
+fn eval_mode(u: &[f64; 16], committed: &[CohesivePoint], mode: CohesiveMode) -> Out {
     let l = law();
     let pts = interface_gauss();
     let mut trial = committed.to_vec();
     let mut out = vec![InterfacePointOut::default(); pts.len()];
     let (mut k, mut f) = (vec![0.0; 256], vec![0.0; 16]);
-    let mode = CohesiveMode {
-        viscosity: z,
-        ..Default::default()
-    };
     let e = interface_kernel(
         &SQUARE,
         u,
@@ -92,7 +98,31 @@ fn viscous_force_tangent_and_energy() {
     let u = dofs(1.2 * d1 + 0.1 * (d3 - d1), 0.4 * d1);
     let z = 500.0;
     let (a, b) = (eval(&u, &c, 0.0), eval(&u, &c, z));
-    // Force difference = ζ ∫ Nᵀ N dA (u − u_c) on the relative sliding (lower block negative).
+    let (expect, energy) = viscous_force(&u, &uc, z);
+    let scale = expect.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for j in 0..16 {
+        assert!(
+            ((b.f[j] - a.f[j]) - expect[j]).abs() <= 1e-12 * scale.max(1.0),
+            "dof {j}"
+        );
+    }
+    assert!(
+        (b.viscous - energy).abs() <= 1e-12 * energy,
+        "{} vs {energy}",
+        b.viscous
+    );
+    assert!((b.dissipated - a.dissipated - energy).abs() <= 1e-12 * b.dissipated.max(1e-30));
+    // Tangent against central differences.
+    check_tangent(&u, &b.k, |u| eval(u, &c, z).f);
+    // ζ = 0 is the unregularised kernel, bit for bit.
+    let a2 = eval(&u, &c, 0.0);
+    assert_eq!(a.f, a2.f);
+    assert_eq!(a.viscous, 0.0);
+}
+
+/// ζ ∫ Nᵀ N dA (u − u_c) on the relative displacement (lower block negative), and the viscous
+/// energy ½ ζ ∫ |Δ − Δ_c|² dA.
+fn viscous_force(u: &[f64; 16], uc: &[f64; 16], z: f64) -> ([f64; 16], f64) {
     let pts = interface_gauss();
     let mut expect = [0.0; 16];
     let mut energy = 0.0;
@@ -114,40 +144,62 @@ fn viscous_force_tangent_and_energy() {
             }
         }
     }
-    let scale = expect.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    (expect, energy)
+}
+
+/// The element tangent `k` against central differences of `force` at `u` (relative 1e-5 of the
+/// largest entry, the step error).
+fn check_tangent(u: &[f64; 16], k: &[f64], force: impl Fn(&[f64; 16]) -> Vec<f64>) {
+    let h = 1e-9;
+    let kscale = k.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     for j in 0..16 {
-        assert!(
-            ((b.f[j] - a.f[j]) - expect[j]).abs() <= 1e-12 * scale.max(1.0),
-            "dof {j}"
-        );
+        let (mut up, mut um) = (*u, *u);
+        up[j] += h;
+        um[j] -= h;
+        let (fp, fm) = (force(&up), force(&um));
+        for i in 0..16 {
+            let fd = (fp[i] - fm[i]) / (2.0 * h);
+            assert!(
+                (k[i * 16 + j] - fd).abs() <= 1e-5 * kscale,
+                "K[{i},{j}] {} vs {fd}",
+                k[i * 16 + j]
+            );
+        }
+    }
+}
+
+/// In the steps at held U (`CohesiveMode::viscous_failed`), failed points carry the viscous
+/// traction too: opening past δ3 from a failed committed state, the force is exactly the viscous
+/// one (the law carries nothing), the tangent matches finite differences, and the energy is
+/// booked as viscous.
+#[test]
+fn failed_points_carry_the_viscous_drag_at_held_u() {
+    let l = law();
+    let d3 = l.modes[1].delta3();
+    let uc = dofs(1.5 * d3, 0.0);
+    let c = committed_at(&uc);
+    assert!(c.iter().all(|p| p.failed));
+    let u = dofs(2.0 * d3, 0.3 * d3);
+    let z = 1e4;
+    let mode = CohesiveMode {
+        viscosity: z,
+        viscous_failed: true,
+        ..Default::default()
+    };
+    let (a, b) = (eval(&u, &c, 0.0), eval_mode(&u, &c, mode));
+    let (expect, energy) = viscous_force(&u, &uc, z);
+    let scale = expect.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    assert!(scale > 0.0);
+    for j in 0..16 {
+        assert!(((b.f[j] - a.f[j]) - expect[j]).abs() <= 1e-12 * scale, "dof {j}");
     }
     assert!(
         (b.viscous - energy).abs() <= 1e-12 * energy,
         "{} vs {energy}",
         b.viscous
     );
-    assert!((b.dissipated - a.dissipated - energy).abs() <= 1e-12 * b.dissipated.max(1e-30));
-    // Tangent against central differences.
-    let h = 1e-9;
-    let kscale = b.k.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    for j in 0..16 {
-        let (mut up, mut um) = (u, u);
-        up[j] += h;
-        um[j] -= h;
-        let (fp, fm) = (eval(&up, &c, z).f, eval(&um, &c, z).f);
-        for i in 0..16 {
-            let fd = (fp[i] - fm[i]) / (2.0 * h);
-            assert!(
-                (b.k[i * 16 + j] - fd).abs() <= 1e-5 * kscale,
-                "K[{i},{j}] {} vs {fd}",
-                b.k[i * 16 + j]
-            );
-        }
-    }
-    // ζ = 0 is the unregularised kernel, bit for bit.
-    let a2 = eval(&u, &c, 0.0);
-    assert_eq!(a.f, a2.f);
-    assert_eq!(a.viscous, 0.0);
+    assert!(b.trial.iter().all(|p| p.failed));
+    check_tangent(&u, &b.k, |u| eval_mode(u, &c, mode).f);
 }
 
 #[test]
