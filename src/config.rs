@@ -504,6 +504,22 @@ pub struct SolverConfig {
     /// Default true.
     #[serde(default = "default_true")]
     pub viscous_failed_points: bool,
+    /// Fraction of the secant stiffness t/δ that the Newton loop's secant phases use on the
+    /// softening branches of the cohesive laws, in (0, 1]. 1 is the secant itself, the stiffest
+    /// choice (convergence about 0.95 per iteration on the DNT); smaller values are closer to
+    /// the consistent tangent and converge faster where the elastic surroundings hold the
+    /// softening points (measured on six short-DNT variants: 10 827 against 12 270 iterations
+    /// over all attempts at 0.25). But under dissipation control a softer tangent also moves
+    /// which root of the constraint Newton finds: at 0.25 the short DNT without relaxation ended
+    /// at a step refused as elastic unloading instead of at the rupture (`tests/dnt_load_drop.rs`
+    /// fails). The unloading stiffness of dissipation control always uses the secant itself.
+    /// Default 1.
+    #[serde(default = "default_secant_scale")]
+    pub secant_scale: f64,
+}
+
+fn default_secant_scale() -> f64 {
+    1.0
 }
 
 fn default_rtol() -> f64 {
@@ -540,6 +556,7 @@ impl Default for SolverConfig {
             line_search: true,
             cycle_check: true,
             viscous_failed_points: true,
+            secant_scale: default_secant_scale(),
             stall_tolerance: None,
             viscosity: 0.0,
             relaxation_steps: 0,
@@ -887,6 +904,7 @@ impl CaseConfig {
             true,
             true,
         )?;
+        c.range("solver.secant_scale", self.solver.secant_scale, 0.0, 1.0, true, false)?;
         c.range(
             "solver.residual_tolerance",
             self.solver.residual_tolerance,

@@ -207,10 +207,13 @@ pub fn interface_gauss() -> Vec<IfPoint> {
 }
 
 /// How the cohesive kernels evaluate their laws inside a Newton attempt.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CohesiveMode {
     /// Secant stiffness on softening branches (see [`secant_tangent`]).
     pub secant: bool,
+    /// Fraction of the secant stiffness used on softening branches when `secant` is set (1 = the
+    /// secant itself; see [`secant_tangent`]).
+    pub secant_scale: f64,
     /// A point that failed (D ≥ 1) in an earlier iterate of the same attempt stays failed: the
     /// traction drop at D = 1 is discontinuous, and letting a point fail and heal from one
     /// iterate to the next stalls Newton. The trial states are reset to the committed ones at the
@@ -227,6 +230,18 @@ pub struct CohesiveMode {
     /// delaminated interface and a free edge has no other stiffness, and without the drag its
     /// dofs fly off and Newton cycles (see `solver.viscous_failed_points`).
     pub viscous_failed: bool,
+}
+
+impl Default for CohesiveMode {
+    fn default() -> Self {
+        Self {
+            secant: false,
+            secant_scale: 1.0,
+            sticky_failure: false,
+            viscosity: 0.0,
+            viscous_failed: false,
+        }
+    }
 }
 
 /// Adds the viscous regularisation of [`CohesiveMode::viscosity`] to the tractions of a law
@@ -277,7 +292,7 @@ pub fn evaluate_cohesive_point<L: crate::cohesive::CohesiveLaw + ?Sized>(
     }
     let mut r = law.evaluate(&base, sep);
     let kt = if mode.secant {
-        secant_tangent(&r, sep)
+        secant_tangent(&r, sep, mode.secant_scale)
     } else {
         r.tangent
     };
@@ -286,14 +301,16 @@ pub fn evaluate_cohesive_point<L: crate::cohesive::CohesiveLaw + ?Sized>(
 }
 
 /// Secant replacement of a softening tangent: where the consistent tangent of a mode is negative
-/// (softening branch), use the secant `t/δ ≥ 0` instead; the matrix then stays positive
-/// semi-definite. Used by the Newton loop's robust fallback (convergence becomes linear).
-pub fn secant_tangent(r: &crate::cohesive::CohesiveResponse, sep: [f64; 3]) -> [f64; 3] {
+/// (softening branch), use `scale` times the secant `t/δ ≥ 0` instead (`scale` in (0, 1]); the
+/// matrix then stays positive semi-definite. Used by the Newton loop's robust fallback
+/// (convergence becomes linear) with `solver.secant_scale`, and with `scale` = 1 for the
+/// unloading stiffness of dissipation control.
+pub fn secant_tangent(r: &crate::cohesive::CohesiveResponse, sep: [f64; 3], scale: f64) -> [f64; 3] {
     let mut kt = r.tangent;
     for i in 0..3 {
         if kt[i] < 0.0 {
             kt[i] = if sep[i].abs() > 0.0 {
-                (r.traction[i] / sep[i]).max(0.0)
+                scale * (r.traction[i] / sep[i]).max(0.0)
             } else {
                 0.0
             };
@@ -511,8 +528,34 @@ pub fn crack_segment(
 mod tests {
     //! Reference: patch test (constant strain reproduced to round-off, DESIGN.md 7.3) on a
     //! distorted quad with a 30°-rotated orthotropic ply; rigid-body modes give zero force;
-    //! finite-difference check of the interface tangent (1e-6 relative).
+    //! finite-difference check of the interface tangent (1e-6 relative); the secant replacement
+    //! of a softening tangent is `scale · t/δ` exactly (1e-15 relative), and leaves rising and
+    //! unloading branches alone.
     use super::*;
+
+    /// A point on the softening branch of mode II (consistent tangent negative): the secant mode
+    /// gives scale · t/δ there, and the consistent tangent of the other modes (rising or
+    /// unloading, non-negative) is kept as it is.
+    #[test]
+    fn secant_tangent_is_the_scaled_secant_on_softening_branches_only() {
+        use crate::cohesive::{CohesiveLaw, CohesivePoint, ModeLaw, YangCoxLaw};
+        let shear = ModeLaw::triangular(80.0, 0.9, 5.9e4);
+        let law = YangCoxLaw::with_shear(ModeLaw::triangular(120.0, 0.25, 5.9e4), shear);
+        let sep = [0.5 * shear.delta1(), 0.5 * (shear.delta1() + shear.delta3()), 0.0];
+        let r = law.evaluate(&CohesivePoint::default(), sep);
+        assert!(r.tangent[1] < 0.0, "mode II is softening: {:?}", r.tangent);
+        for scale in [1.0, 0.25] {
+            let k = secant_tangent(&r, sep, scale);
+            let expect = scale * r.traction[1] / sep[1];
+            assert!((k[1] - expect).abs() <= 1e-15 * expect.abs(), "{} vs {expect}", k[1]);
+            assert!(k[0] >= 0.0 && k[2] >= 0.0);
+            for i in [0, 2] {
+                if r.tangent[i] >= 0.0 {
+                    assert_eq!(k[i], r.tangent[i], "mode {i} kept");
+                }
+            }
+        }
+    }
 
     fn law() -> PlyLaw {
         PlyLaw {

@@ -350,6 +350,9 @@ pub struct RunInfo {
 pub struct TangentMode {
     /// Use secant stiffness on softening branches.
     pub secant: bool,
+    /// Fraction of the secant used in the Newton loop's secant phases
+    /// ([`crate::element::CohesiveMode::secant_scale`]; `solver.secant_scale`).
+    pub secant_scale: f64,
     /// Viscous regularisation ζ of the current increment (N/mm³; see
     /// [`crate::element::CohesiveMode::viscosity`]).
     pub viscosity: f64,
@@ -366,6 +369,7 @@ impl Default for TangentMode {
     fn default() -> Self {
         Self {
             secant: false,
+            secant_scale: 1.0,
             sticky_failure: false,
             viscosity: 0.0,
             viscous_failed: false,
@@ -378,6 +382,7 @@ impl TangentMode {
     pub fn cohesive(&self) -> crate::element::CohesiveMode {
         crate::element::CohesiveMode {
             secant: self.secant,
+            secant_scale: self.secant_scale,
             sticky_failure: self.sticky_failure,
             viscosity: self.viscosity,
             viscous_failed: self.viscous_failed,

@@ -188,6 +188,7 @@ pub fn solve_equilibrium(world: &mut World) {
         let mut mode = world.resource_mut::<crate::resources::TangentMode>();
         mode.viscosity = if viscous { settings.viscosity / dt } else { 0.0 };
         mode.viscous_failed = viscous && held && settings.viscous_failed_points;
+        mode.secant_scale = settings.secant_scale;
     }
     let mut eq = Equilibrium::default();
     world.resource_mut::<CycleSavings>().attempt = 0;
@@ -387,11 +388,14 @@ pub fn solve_equilibrium(world: &mut World) {
 /// tangent in secant mode (cohesive points on their secants, plastic points elastic at zero
 /// increment), condensed on U by one factorization and one solve. None if the solve fails.
 fn unloading_stiffness(world: &mut World) -> Option<f64> {
+    let scale = world.resource::<crate::resources::TangentMode>().secant_scale;
+    world.resource_mut::<crate::resources::TangentMode>().secant_scale = 1.0;
     world.resource_mut::<crate::resources::TangentMode>().secant = true;
     world.resource_mut::<GlobalSystem>().border = true;
     let _ = evaluate(world);
     world.resource_mut::<GlobalSystem>().border = false;
     world.resource_mut::<crate::resources::TangentMode>().secant = false;
+    world.resource_mut::<crate::resources::TangentMode>().secant_scale = scale;
     factorize_tangent(world).ok()?;
     let (_, ku) = condensed_tangent(world).ok()?;
     (ku.is_finite() && ku > 0.0).then_some(ku)
