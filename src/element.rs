@@ -217,7 +217,9 @@ pub struct CohesiveMode {
     /// A point that failed (D ≥ 1) in an earlier iterate of the same attempt stays failed: the
     /// traction drop at D = 1 is discontinuous, and letting a point fail and heal from one
     /// iterate to the next stalls Newton. The trial states are reset to the committed ones at the
-    /// start of every attempt, so a rejected attempt still leaves no trace.
+    /// start of every attempt, so a rejected attempt still leaves no trace. Off by default: on
+    /// the DNT it let the overshoot of early iterates fail interface points for good (spurious
+    /// delamination).
     pub sticky_failure: bool,
     /// Viscous regularisation ζ (N/mm³, 0 = off): a point that has not failed carries the extra
     /// traction ζ (δ − δ_committed) in each mode, tangent +ζ, and dissipates ½ ζ |δ − δ_committed|²

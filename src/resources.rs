@@ -345,48 +345,29 @@ pub struct RunInfo {
 }
 
 /// Tangent used by the cohesive kernels: consistent (default), or secant on softening branches
-/// (the Newton loop's fallback when the consistent Newton fails).
-#[derive(Resource, Clone, Copy, Debug)]
-pub struct TangentMode {
-    /// Use secant stiffness on softening branches.
-    pub secant: bool,
-    /// Fraction of the secant used in the Newton loop's secant phases
-    /// ([`crate::element::CohesiveMode::secant_scale`]; `solver.secant_scale`).
-    pub secant_scale: f64,
-    /// Viscous regularisation ζ of the current increment (N/mm³; see
-    /// [`crate::element::CohesiveMode::viscosity`]).
-    pub viscosity: f64,
-    /// Keep points failed in an earlier iterate of the attempt failed (see
-    /// [`crate::element::CohesiveMode::sticky_failure`]). Off by default: on the DNT it let the
-    /// overshoot of early iterates fail interface points for good (spurious delamination).
-    pub sticky_failure: bool,
-    /// The viscous term acts on failed points too (see
-    /// [`crate::element::CohesiveMode::viscous_failed`]): set for the steps at held U.
-    pub viscous_failed: bool,
+/// (the Newton loop's fallback when the consistent Newton fails), with the viscous regularisation
+/// of the current increment. The resource holds the kernels' [`crate::element::CohesiveMode`]
+/// itself (its fields are reached through `Deref`), set by the solver per increment and phase.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct TangentMode(pub crate::element::CohesiveMode);
+
+impl std::ops::Deref for TangentMode {
+    type Target = crate::element::CohesiveMode;
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
 }
 
-impl Default for TangentMode {
-    fn default() -> Self {
-        Self {
-            secant: false,
-            secant_scale: 1.0,
-            sticky_failure: false,
-            viscosity: 0.0,
-            viscous_failed: false,
-        }
+impl std::ops::DerefMut for TangentMode {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
     }
 }
 
 impl TangentMode {
     /// The kernels' view of the mode.
     pub fn cohesive(&self) -> crate::element::CohesiveMode {
-        crate::element::CohesiveMode {
-            secant: self.secant,
-            secant_scale: self.secant_scale,
-            sticky_failure: self.sticky_failure,
-            viscosity: self.viscosity,
-            viscous_failed: self.viscous_failed,
-        }
+        self.0
     }
 }
 

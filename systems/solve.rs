@@ -388,14 +388,17 @@ pub fn solve_equilibrium(world: &mut World) {
 /// tangent in secant mode (cohesive points on their secants, plastic points elastic at zero
 /// increment), condensed on U by one factorization and one solve. None if the solve fails.
 fn unloading_stiffness(world: &mut World) -> Option<f64> {
-    let scale = world.resource::<crate::resources::TangentMode>().secant_scale;
-    world.resource_mut::<crate::resources::TangentMode>().secant_scale = 1.0;
-    world.resource_mut::<crate::resources::TangentMode>().secant = true;
+    // The secant itself (scale 1), whatever `solver.secant_scale` the Newton phases use.
+    let saved = *world.resource::<crate::resources::TangentMode>();
+    {
+        let mut mode = world.resource_mut::<crate::resources::TangentMode>();
+        mode.secant = true;
+        mode.secant_scale = 1.0;
+    }
     world.resource_mut::<GlobalSystem>().border = true;
     let _ = evaluate(world);
     world.resource_mut::<GlobalSystem>().border = false;
-    world.resource_mut::<crate::resources::TangentMode>().secant = false;
-    world.resource_mut::<crate::resources::TangentMode>().secant_scale = scale;
+    world.insert_resource(saved);
     factorize_tangent(world).ok()?;
     let (_, ku) = condensed_tangent(world).ok()?;
     (ku.is_finite() && ku > 0.0).then_some(ku)

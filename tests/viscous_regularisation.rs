@@ -168,17 +168,22 @@ fn check_tangent(u: &[f64; 16], k: &[f64], force: impl Fn(&[f64; 16]) -> Vec<f64
     }
 }
 
+/// A committed state failed at every point (mode II slid to 1.5 δ3): (δ3, its dofs, its points).
+fn failed_committed() -> (f64, [f64; 16], Vec<CohesivePoint>) {
+    let d3 = law().modes[1].delta3();
+    let uc = dofs(1.5 * d3, 0.0);
+    let c = committed_at(&uc);
+    assert!(c.iter().all(|p| p.failed));
+    (d3, uc, c)
+}
+
 /// In the steps at held U (`CohesiveMode::viscous_failed`), failed points carry the viscous
 /// traction too: opening past δ3 from a failed committed state, the force is exactly the viscous
 /// one (the law carries nothing), the tangent matches finite differences, and the energy is
 /// booked as viscous.
 #[test]
 fn failed_points_carry_the_viscous_drag_at_held_u() {
-    let l = law();
-    let d3 = l.modes[1].delta3();
-    let uc = dofs(1.5 * d3, 0.0);
-    let c = committed_at(&uc);
-    assert!(c.iter().all(|p| p.failed));
+    let (d3, uc, c) = failed_committed();
     let u = dofs(2.0 * d3, 0.3 * d3);
     let z = 1e4;
     let mode = CohesiveMode {
@@ -204,11 +209,7 @@ fn failed_points_carry_the_viscous_drag_at_held_u() {
 
 #[test]
 fn failed_points_carry_no_viscous_traction() {
-    let l = law();
-    let d3 = l.modes[1].delta3();
-    let uc = dofs(1.5 * d3, 0.0);
-    let c = committed_at(&uc);
-    assert!(c.iter().all(|p| p.failed));
+    let (d3, _, c) = failed_committed();
     let u = dofs(2.0 * d3, 0.0);
     let (a, b) = (eval(&u, &c, 0.0), eval(&u, &c, 1e4));
     assert_eq!(a.f, b.f);
