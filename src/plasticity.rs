@@ -164,9 +164,10 @@ impl RambergOsgood {
     /// h(s) = α (τ0/G) (s/τ0)^n − κ_n − (|τtr| − s)/G = 0,  s ∈ [τy(κ_n), |τtr|],
     ///
     /// by safeguarded Newton (bisection fallback, relative tolerance 1e-14,
-    /// bounded iterations); then τ = s sgn(τtr), Δκ = (|τtr| − s)/G,
-    /// γp = γp_n + Δκ sgn(τtr), κ = κ_n + Δκ, and the consistent tangent is
-    /// dτ/dγ = 1/h'(s) = G / (1 + n α (s/τ0)^(n−1)).
+    /// bounded iterations, one `powf` per iterate shared by h and h′); then
+    /// τ = s sgn(τtr), Δκ = (|τtr| − s)/G, γp = γp_n + Δκ sgn(τtr), κ = κ_n + Δκ,
+    /// and the consistent tangent is dτ/dγ = 1/h'(s) = G / (1 + n α (s/τ0)^(n−1)),
+    /// with h′ of the last Newton iterate (within ~1e-13 of h′ at the returned s).
     ///
     /// With α = 0 every step is elastic: τ = G (γ − γp_n), tangent G.
     /// Parameters are assumed valid (see [`RambergOsgood::check`]).
@@ -191,21 +192,30 @@ impl RambergOsgood {
         let n = self.n;
         let tau0 = self.tau0;
         let rhs = kappa_n + s_tr / g; // h(s) = a (s/τ0)^n + s/G − rhs
-        let h = |s: f64| a * (s / tau0).powf(n) + s / g - rhs;
-        let dh = |s: f64| (1.0 + n * self.alpha * (s / tau0).powf(n - 1.0)) / g;
+                                      // One power per iterate: with x = s/τ0 and p = x^(n−1), h = a p x + s/G − rhs and
+                                      // h′ = (1 + n α p)/G.
+        let h_dh = |s: f64| {
+            let x = s / tau0;
+            let p = x.powf(n - 1.0);
+            (a * p * x + s / g - rhs, (1.0 + n * self.alpha * p) / g)
+        };
 
-        // Bracket: h(τy(κ_n)) = −(|τtr| − τy)/G ≤ 0, h(|τtr|) = f_tr > 0.
-        let mut lo = self.yield_stress(kappa_n).min(s_tr);
+        // Bracket [0, |τtr|]: h(0) = −rhs < 0, h(|τtr|) = f_tr > 0. Start to the right of the
+        // root: τy(rhs) ≥ s since a (s/τ0)^n ≤ rhs, and h(τy(rhs)) = τy(rhs)/G > 0. h is convex,
+        // so Newton from the right decreases monotonically onto the root (the bisection fallback
+        // only guards against rounding).
+        let mut lo = 0.0_f64;
         let mut hi = s_tr;
-        // Start to the right of the root: τy(rhs) ≥ s since a (s/τ0)^n ≤ rhs,
-        // and h(τy(rhs)) = τy(rhs)/G > 0. h is convex, so Newton from the
-        // right decreases monotonically onto the root.
         let mut s = self.yield_stress(rhs).min(s_tr);
         if !(s > lo && s <= hi) {
             s = hi;
         }
+        // h′ at the last evaluated iterate: the tangent. The last step is below 1e-14 s, so this
+        // is h′ at the returned s to ~1e-13 relative.
+        let mut dh_last = 1.0 / g;
         for _ in 0..RETURN_MAP_MAX_ITER {
-            let hs = h(s);
+            let (hs, dhs) = h_dh(s);
+            dh_last = dhs;
             if hs == 0.0 {
                 break;
             }
@@ -214,7 +224,7 @@ impl RambergOsgood {
             } else {
                 lo = s;
             }
-            let newton = s - hs / dh(s);
+            let newton = s - hs / dhs;
             let next = if newton.is_finite() && newton > lo && newton < hi {
                 newton
             } else {
@@ -231,7 +241,7 @@ impl RambergOsgood {
         let d_kappa = ((s_tr - s) / g).max(0.0);
         ShearResponse {
             stress: sign * s,
-            tangent: 1.0 / dh(s),
+            tangent: 1.0 / dh_last,
             state: ShearState {
                 plastic_strain: committed.plastic_strain + sign * d_kappa,
                 accumulated: kappa_n + d_kappa,
