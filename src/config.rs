@@ -516,6 +516,19 @@ pub struct SolverConfig {
     /// Default 1.
     #[serde(default = "default_secant_scale")]
     pub secant_scale: f64,
+    /// Largest extrapolation α of a secant-phase Newton step (-, in [1, 1000]; 1 = off): when
+    /// the directional residual s(α) = δu·r(u + α δu) has the same sign at α = 1 as at 0 (the
+    /// step stopped short), the step goes on to the zero of the secant through s(0) and s(1), at
+    /// most α_max, and is kept there if the energy along the step is lower there than at α = 1
+    /// and the residual norm has not grown tenfold (one more evaluation;
+    /// `systems::solve::extrapolation_accepted`). The secant phases converge linearly, about
+    /// 0.95 per iteration on the DNT, so α* ≈ 1/(1 − 0.95) = 20. Default 20.
+    #[serde(default = "default_extrapolation")]
+    pub secant_extrapolation: f64,
+}
+
+fn default_extrapolation() -> f64 {
+    20.0
 }
 
 fn default_secant_scale() -> f64 {
@@ -557,6 +570,7 @@ impl Default for SolverConfig {
             cycle_check: true,
             viscous_failed_points: true,
             secant_scale: default_secant_scale(),
+            secant_extrapolation: default_extrapolation(),
             stall_tolerance: None,
             viscosity: 0.0,
             relaxation_steps: 0,
@@ -905,6 +919,14 @@ impl CaseConfig {
             true,
         )?;
         c.range("solver.secant_scale", self.solver.secant_scale, 0.0, 1.0, true, false)?;
+        c.range(
+            "solver.secant_extrapolation",
+            self.solver.secant_extrapolation,
+            1.0,
+            1e3,
+            false,
+            false,
+        )?;
         c.range(
             "solver.residual_tolerance",
             self.solver.residual_tolerance,

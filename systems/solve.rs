@@ -40,6 +40,10 @@ pub struct CycleSavings {
     pub iterations: usize,
 }
 
+/// Secant-phase steps extrapolated past α = 1 (`solver.secant_extrapolation`) over the run.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct SecantExtrapolations(pub usize);
+
 /// Detects a Newton phase caught in a cycle. From its second iteration on, a phase's next
 /// iterate is a function of the current one, (u, U) ↦ (u', U'): the tangent, the correction,
 /// the line search and the backtracking are all computed from the state that the evaluation at
@@ -743,6 +747,37 @@ fn newton_with_fallback(
     }
 }
 
+/// Step length of the extrapolation of a secant correction (`solver.secant_extrapolation`), or
+/// None. With s(α) = δu·r(u + α δu) the directional residual along the correction δu, s(0) =
+/// `s0` < 0 and s(1) = `s1`: if the full step stopped short (s1 < 0, same sign), the zero of the
+/// secant through the two values,
+///
+/// ```text
+///     α* = s0 / (s0 − s1),
+/// ```
+///
+/// capped at `amax`. For a linear residual r = K u − f this is the exact minimiser of the
+/// energy along δu; a secant iteration that covers a fraction (1 − ρ) of the error per step
+/// gives α* = 1/(1 − ρ). Steps below 1.25 are not worth the extra evaluation (None).
+pub fn extrapolated_step(s0: f64, s1: f64, amax: f64) -> Option<f64> {
+    if !(s0 < 0.0 && s1 < 0.0 && s1.is_finite()) {
+        return None;
+    }
+    let a = (s0 / (s0 - s1)).min(amax);
+    (a > 1.25).then_some(a)
+}
+
+/// Whether an extrapolated secant step (see [`extrapolated_step`]) is kept: the energy along
+/// the correction is lower at α* than at the full step, by the trapezoid rule on s between them,
+/// Π(α*) − Π(1) ≈ ½ (α* − 1)(s(1) + s(α*)) < 0 ⟺ s(α*) < −s(1), and the residual norm has not
+/// grown more than tenfold (`n1` at the full step, `n2` at α*). The residual norm alone is the
+/// wrong judge: it is dominated by the stiff modes that the extrapolation overshoots and that
+/// the next secant iterate corrects at once, while the slow mode it removes is what the
+/// secant iteration would take tens of iterations over.
+pub fn extrapolation_accepted(s1: f64, s2: f64, n1: f64, n2: f64) -> bool {
+    s2.is_finite() && n2.is_finite() && s2 < -s1 && n2 < 10.0 * n1
+}
+
 /// Debug output (`AFEM_DEBUG_NEWTON`): where the largest free residual component and the largest
 /// displacement change since the committed state are, as (ply, node position, component), ghost
 /// dofs named by the physical dof they copy.
@@ -1066,6 +1101,51 @@ fn newton_iterations(
                 f_new = f2;
             }
         }
+        // Extrapolation along a secant correction (`solver.secant_extrapolation`): the secant
+        // phase converges linearly, each step covering a nearly fixed fraction of the remaining
+        // error along much the same direction, so s(α) = δu·r(u + α δu) keeps its sign at α = 1.
+        // Step to the zero of the secant through s(0) and s(1), at most α_max, and keep it only
+        // if it lowers the residual norm below that of the full step.
+        let amax = s.secant_extrapolation;
+        if amax > 1.0 && alpha == 1.0 && world.resource::<crate::resources::TangentMode>().secant {
+            let s1 = dot(&b, &r_new);
+            if let Some(ae) = extrapolated_step(s0, s1, amax) {
+                let n1 = norm(&r_new);
+                // Under dissipation control the constraint, which the bordered step meets to
+                // first order at α = 1, must not be left further off (to 1 % of τ): a step that
+                // stretches the change of U as well can land on the elastic-unloading root.
+                let c1 = arc.map(|c| {
+                    let (u, p) = load_point(world);
+                    c.residual(u, p).abs().max(1e-2 * c.tau)
+                });
+                add_step(world, &b, du_load, ae - 1.0);
+                let (r2, f2) = evaluate(world);
+                let (n2, s2) = (norm(&r2), dot(&b, &r2));
+                let constraint_kept = match (arc, c1) {
+                    (Some(c), Some(c1)) => {
+                        let (u, p) = load_point(world);
+                        c.residual(u, p).abs() <= c1
+                    }
+                    _ => true,
+                };
+                if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+                    eprintln!(
+                        "extrapolate alpha {ae:.3} |r1| {n1:.3e} |r_alpha| {n2:.3e} |r0| {rn:.3e} s1/s0 {:.3} s_alpha/s0 {:.3}",
+                        s1 / s0,
+                        s2 / s0
+                    );
+                }
+                if constraint_kept && extrapolation_accepted(s1, s2, n1, n2) {
+                    alpha = ae;
+                    r_new = r2;
+                    f_new = f2;
+                    world.resource_mut::<SecantExtrapolations>().0 += 1;
+                } else {
+                    add_step(world, &b, du_load, 1.0 - ae);
+                    (r_new, f_new) = evaluate(world);
+                }
+            }
+        }
         // Near convergence a full step that raises the residual is the sign of a point hopping
         // between two branches of a law (contact/opening, loading/unloading): the iterates then
         // cycle. Backtrack along the correction (α = ½, ¼) and keep the smallest residual.
@@ -1102,7 +1182,62 @@ fn newton_iterations(
 
 #[cfg(test)]
 mod tests {
-    use super::CycleWatch;
+    use super::{extrapolated_step, extrapolation_accepted, CycleWatch};
+
+    /// Extrapolation of a secant step on a linear residual r = K u − f (2 dofs, K symmetric
+    /// positive definite), the correction taken with a secant matrix 20 K (a fixed-point
+    /// iteration that covers 5 % of the error per step): α* = s0/(s0 − s1) equals the exact
+    /// minimiser of the energy along δu, −(δu·r0)/(δu·K δu), and here 20, to 1e-12 relative.
+    /// The energy rule keeps α* (s(α*) = 0) and refuses 2α* (s = −s(0), past the minimiser by
+    /// as much as the start is before it) and a tenfold residual. A step that overshoots
+    /// (s1 > 0), a small gain (α* < 1.25) and the cap are refused or capped.
+    #[test]
+    fn extrapolated_step_is_the_line_minimiser_of_a_linear_residual() {
+        let k = [[4.0, 1.0], [1.0, 3.0]];
+        let f = [1.0, 2.0];
+        let u0 = [0.3, -0.2];
+        let res = |u: [f64; 2]| {
+            [
+                k[0][0] * u[0] + k[0][1] * u[1] - f[0],
+                k[1][0] * u[0] + k[1][1] * u[1] - f[1],
+            ]
+        };
+        // δu = −(20 K)⁻¹ r0
+        let r0 = res(u0);
+        let det = k[0][0] * k[1][1] - k[0][1] * k[1][0];
+        let inv = |r: [f64; 2]| {
+            [
+                (k[1][1] * r[0] - k[0][1] * r[1]) / det,
+                (k[0][0] * r[1] - k[1][0] * r[0]) / det,
+            ]
+        };
+        let ki = inv(r0);
+        let du = [-ki[0] / 20.0, -ki[1] / 20.0];
+        let dot = |a: [f64; 2], b: [f64; 2]| a[0] * b[0] + a[1] * b[1];
+        let s0 = dot(du, r0);
+        let s1 = dot(du, res([u0[0] + du[0], u0[1] + du[1]]));
+        let kdu = [k[0][0] * du[0] + k[0][1] * du[1], k[1][0] * du[0] + k[1][1] * du[1]];
+        let exact = -s0 / dot(du, kdu);
+        let a = extrapolated_step(s0, s1, 100.0).unwrap();
+        assert!((a - exact).abs() <= 1e-12 * exact, "{a} vs {exact}");
+        assert!((a - 20.0).abs() <= 1e-12 * 20.0, "{a}");
+        // kept by the energy rule: on the linear residual s(α*) = 0 < −s(1)
+        let ua = [u0[0] + a * du[0], u0[1] + a * du[1]];
+        let s2 = dot(du, res(ua));
+        assert!(s2.abs() <= 1e-12 * s0.abs(), "{s2}");
+        let n = |r: [f64; 2]| dot(r, r).sqrt();
+        let n1 = n(res([u0[0] + du[0], u0[1] + du[1]]));
+        assert!(extrapolation_accepted(s1, s2, n1, n(res(ua))));
+        // refused past twice the minimiser (s(2α*) = −s(0) > −s(1)) and on a tenfold residual
+        let ub = [u0[0] + 2.0 * a * du[0], u0[1] + 2.0 * a * du[1]];
+        assert!(!extrapolation_accepted(s1, dot(du, res(ub)), n1, n(res(ub))));
+        assert!(!extrapolation_accepted(s1, s2, n1, 10.0 * n1));
+        // capped
+        assert_eq!(extrapolated_step(s0, s1, 8.0), Some(8.0));
+        // overshoot (sign change) and a step already nearly exact: no extrapolation
+        assert_eq!(extrapolated_step(s0, -s1, 100.0), None);
+        assert_eq!(extrapolated_step(s0, 0.1 * s0, 100.0), None);
+    }
 
     /// A period-3 sequence of iterates with rounding noise is caught at its first return, with
     /// the position of the iterate it returns to; a return farther than the tolerance is not.

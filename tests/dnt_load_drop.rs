@@ -22,11 +22,14 @@
 //! * The drop happens at the rupture displacement: every increment after the peak is a rupture
 //!   step (ΔU_min, one smallest displacement step) or a relaxation step at fixed U, so the last U
 //!   exceeds the peak's by at most ΔU_min (relative 1e-9).
-//! * Without the rupture step and the relaxation (`relaxation_steps = 0`) the same run ends as
-//!   `Termination::UnstableRupture` at the peak's U (bit for bit the same peak): the smallest
-//!   step that reaches the rupture strain finds no equilibrium at fixed U. This is what the
-//!   viscous rupture step is for (measured on this case: 2 rupture attempts, the second, at 1/2
-//!   of the pseudo-time step, converges).
+//! * Without the rupture step and the relaxation (`relaxation_steps = 0`) the same run follows
+//!   the full one bit for bit and stops where the full run took its first step at held U:
+//!   `Termination::UnstableRupture` at the peak's U (bit for bit the same peak) when that is the
+//!   rupture step, the smallest step that reaches the rupture strain finding no equilibrium at
+//!   fixed U; or `NoConvergence` (dissipation steps refused as elastic unloading) where the full
+//!   run took a relaxation step. This is what the viscous steps at held U are for. (Before the
+//!   extrapolated secant steps it was the first kind; since, at this build, the second, at
+//!   U = 0.350 mm, 249.5 MPa.)
 //! * With the rupture step available, a dissipation-controlled attempt that ruptures fibres is
 //!   rejected in the round of its first ruptures (`attempts.csv`), not re-equilibrated at fixed
 //!   U; the bit-identical peak of the bare run (which still re-equilibrates, and fails) shows
@@ -228,19 +231,54 @@ fn the_ligament_ruptures_and_the_load_drops() {
     }
     assert!(last.rupture_energy_mj > 0.0);
 
-    // Without the rupture step, the same peak and an unstable rupture.
+    let strip = |r: &afem::resources::Measures| {
+        let mut r = r.clone();
+        r.newton_iterations = 0;
+        r.wall_time_s = 0.0;
+        afem::output::history_row(&r, 0)
+    };
+
+    // Without the rupture step and the relaxation, the drop is not computed. The bare run
+    // follows the full one bit for bit up to where the full run needed its first step at held
+    // U, and stops there: an unstable rupture from the peak, when that step is the rupture step,
+    // or "no convergence" when it is a relaxation step taken after dissipation steps that found
+    // only the elastic-unloading root of the constraint (measured with the extrapolated secant
+    // steps, `solver.secant_extrapolation`: at U = 0.350 mm, 249.5 MPa, three such refusals,
+    // then one relaxation step of 6 iterations, and loading resumed to the 251.6 MPa peak).
+    let held_u: f64 = attempts
+        .iter()
+        .find(|a| (a[1] == "relaxation" || a[1] == "rupture") && a[5] == "true")
+        .map(|a| a[2].parse().unwrap())
+        .expect("the full run took a step at held U");
     let mut bare = c.clone();
     bare.solver.relaxation_steps = 0;
     let o2 = run_case(&bare, &RunOptions::in_memory(1), |_| {}).expect("run");
     let rows2 = &o2.world.resource::<History>().rows;
-    println!("without the rupture step: {:?}", o2.termination);
-    let Termination::UnstableRupture { at_mm, ruptures, .. } = o2.termination else {
-        panic!("without relaxation the run ended {:?}", o2.termination)
-    };
-    assert!(ruptures > 0);
-    assert_eq!(at_mm, u_peak, "the unstable rupture starts from the peak");
-    assert_eq!(rows2.len(), ipk + 1);
-    assert_eq!(rows2[ipk].nominal_stress_mpa, peak);
+    println!(
+        "without the rupture step: {:?} (first held-U step of the full run at U = {held_u} mm)",
+        o2.termination
+    );
+    assert!(rows2.len() <= rows.len());
+    for (k, (a, b)) in rows.iter().zip(rows2).enumerate() {
+        assert_eq!(strip(a), strip(b), "row {k}: the bare run left the full run's path");
+    }
+    assert_eq!(rows2.last().unwrap().applied_displacement_mm, held_u);
+    match o2.termination {
+        Termination::UnstableRupture { at_mm, ruptures, .. } => {
+            assert!(ruptures > 0);
+            assert_eq!(at_mm, u_peak, "the unstable rupture starts from the peak");
+            assert_eq!(rows2.len(), ipk + 1);
+            assert_eq!(rows2[ipk].nominal_stress_mpa, peak);
+        }
+        Termination::NoConvergence(ref m) => {
+            assert!(m.contains("unloaded elastically"), "{m}");
+            let relaxed = attempts
+                .iter()
+                .any(|a| a[1] == "relaxation" && a[5] == "true" && a[2].parse::<f64>().unwrap() == held_u);
+            assert!(relaxed, "the full run relaxed at U = {held_u} mm");
+        }
+        ref t => panic!("without relaxation the run ended {t:?}"),
+    }
 
     // Without the cycle check (`solver.cycle_check = false`) the same path, bit for bit: every
     // history column but the iterations and the wall time; the check only ends Newton phases
@@ -251,12 +289,6 @@ fn the_ligament_ruptures_and_the_load_drops() {
     let rows3 = &o3.world.resource::<History>().rows;
     assert_eq!(o3.termination, o.termination);
     assert_eq!(rows3.len(), rows.len());
-    let strip = |r: &afem::resources::Measures| {
-        let mut r = r.clone();
-        r.newton_iterations = 0;
-        r.wall_time_s = 0.0;
-        afem::output::history_row(&r, 0)
-    };
     for (k, (a, b)) in rows.iter().zip(rows3).enumerate() {
         assert_eq!(strip(a), strip(b), "row {k}: the path moved with the cycle check");
     }
