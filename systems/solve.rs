@@ -1104,8 +1104,9 @@ fn newton_iterations(
         // Extrapolation along a secant correction (`solver.secant_extrapolation`): the secant
         // phase converges linearly, each step covering a nearly fixed fraction of the remaining
         // error along much the same direction, so s(α) = δu·r(u + α δu) keeps its sign at α = 1.
-        // Step to the zero of the secant through s(0) and s(1), at most α_max, and keep it only
-        // if it lowers the residual norm below that of the full step.
+        // Step to the zero of the secant through s(0) and s(1), at most α_max, and keep it if
+        // the energy along the step is lower there ([`extrapolation_accepted`]) and the
+        // dissipation constraint is not further off; else back to the full step.
         let amax = s.secant_extrapolation;
         if amax > 1.0 && alpha == 1.0 && world.resource::<crate::resources::TangentMode>().secant {
             let s1 = dot(&b, &r_new);
