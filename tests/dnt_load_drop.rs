@@ -300,5 +300,10 @@ fn the_ligament_ruptures_and_the_load_drops() {
         o3.summary.newton_iterations
     );
     assert_eq!(o3.summary.cycles_ended, 0);
+    // The extrapolated secant steps (`solver.secant_extrapolation`, default 20) are exercised
+    // on this case: its secant phases converge linearly (measured at build 51516c9: 379 steps
+    // kept over the run).
+    assert!(o.summary.secant_extrapolations > 0);
+    println!("secant steps extrapolated: {}", o.summary.secant_extrapolations);
     assert!(o.summary.cycles_ended > 0, "this case has cycling phases (measured: 4)");
 }
