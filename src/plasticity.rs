@@ -191,9 +191,9 @@ impl RambergOsgood {
         let a = self.plastic_coefficient();
         let n = self.n;
         let tau0 = self.tau0;
-        let rhs = kappa_n + s_tr / g; // h(s) = a (s/τ0)^n + s/G − rhs
-                                      // One power per iterate: with x = s/τ0 and p = x^(n−1), h = a p x + s/G − rhs and
-                                      // h′ = (1 + n α p)/G.
+        // h(s) = a (s/τ0)^n + s/G − rhs. One power per iterate: with x = s/τ0 and p = x^(n−1),
+        // h = a p x + s/G − rhs and h′ = (1 + n α p)/G.
+        let rhs = kappa_n + s_tr / g;
         let h_dh = |s: f64| {
             let x = s / tau0;
             let p = x.powf(n - 1.0);

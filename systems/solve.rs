@@ -310,7 +310,7 @@ pub fn solve_equilibrium(world: &mut World) {
         world.resource_mut::<DamageChanged>().0 = false;
         let t0 = std::time::Instant::now();
         world.run_schedule(DamageRound);
-        if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+        if debug_newton() {
             eprintln!("damage round {round}: changed {}", world.resource::<DamageChanged>().0);
         }
         world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
@@ -579,7 +579,7 @@ fn bordered_step(
     let den = 0.5 * (c.p0 - c.lever * kt);
     let g = c.residual(u, p);
     let mut du = -(g + 0.5 * c.lever * border_x) / den;
-    if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+    if debug_newton() {
         eprintln!(
             "  dissipation control ({mode:?}): U {u:.6e} P {p:.6e} g {g:.3e} K_t {kt:.4e} secant {:.4e} unloading {:.4e} dU {du:.3e}",
             c.p0 / c.u0.max(1e-300),
@@ -778,6 +778,17 @@ pub fn extrapolation_accepted(s1: f64, s2: f64, n1: f64, n2: f64) -> bool {
     s2.is_finite() && n2.is_finite() && s2 < -s1 && n2 < 10.0 * n1
 }
 
+/// |c(U, P)| of the dissipation constraint at the last evaluation's load point (mJ).
+fn constraint_error(world: &World, c: &DissipationConstraint) -> f64 {
+    let (u, p) = load_point(world);
+    c.residual(u, p).abs()
+}
+
+/// Whether `AFEM_DEBUG_NEWTON` is set (per-iterate debug output on stderr).
+fn debug_newton() -> bool {
+    std::env::var_os("AFEM_DEBUG_NEWTON").is_some()
+}
+
 /// Debug output (`AFEM_DEBUG_NEWTON`): where the largest free residual component and the largest
 /// displacement change since the committed state are, as (ply, node position, component), ghost
 /// dofs named by the physical dof they copy.
@@ -820,7 +831,7 @@ fn debug_where(world: &World, r: &[f64]) {
 
 /// With `AFEM_DEBUG_NEWTON` set, names the Newton phase that starts (stderr).
 fn debug_phase(name: &str) {
-    if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+    if debug_newton() {
         eprintln!("phase {name}");
     }
 }
@@ -970,10 +981,7 @@ fn newton_iterations(
         world.resource_mut::<LastResidual>().0 = rel;
         // Under dissipation control the constraint must hold too (to 1 % of τ): the committed
         // state is itself an equilibrium, and the increment has to move off it.
-        let constraint_ok = arc.is_none_or(|c| {
-            let (u, p) = load_point(world);
-            c.residual(u, p).abs() <= 1e-2 * c.tau
-        });
+        let constraint_ok = arc.is_none_or(|c| constraint_error(world, &c) <= 1e-2 * c.tau);
         if constraint_ok && s.stall_tolerance.is_some_and(|t| rel <= t) && rel < world.resource::<BestIterate>().rel {
             let u = world.resource::<Dofs>().u.clone();
             let applied = world.resource::<crate::resources::LoadState>().applied;
@@ -983,7 +991,7 @@ fn newton_iterations(
             best.applied = applied;
             best_at = Some(iters);
         }
-        if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+        if debug_newton() {
             let mut qi = world.query::<&crate::components::InterfacePoints>();
             let fi: usize = qi
                 .iter(world)
@@ -1115,21 +1123,12 @@ fn newton_iterations(
                 // Under dissipation control the constraint, which the bordered step meets to
                 // first order at α = 1, must not be left further off (to 1 % of τ): a step that
                 // stretches the change of U as well can land on the elastic-unloading root.
-                let c1 = arc.map(|c| {
-                    let (u, p) = load_point(world);
-                    c.residual(u, p).abs().max(1e-2 * c.tau)
-                });
+                let c1 = arc.map(|c| constraint_error(world, &c).max(1e-2 * c.tau));
                 add_step(world, &b, du_load, ae - 1.0);
                 let (r2, f2) = evaluate(world);
                 let (n2, s2) = (norm(&r2), dot(&b, &r2));
-                let constraint_kept = match (arc, c1) {
-                    (Some(c), Some(c1)) => {
-                        let (u, p) = load_point(world);
-                        c.residual(u, p).abs() <= c1
-                    }
-                    _ => true,
-                };
-                if std::env::var_os("AFEM_DEBUG_NEWTON").is_some() {
+                let constraint_kept = arc.zip(c1).is_none_or(|(c, c1)| constraint_error(world, &c) <= c1);
+                if debug_newton() {
                     eprintln!(
                         "extrapolate alpha {ae:.3} |r1| {n1:.3e} |r_alpha| {n2:.3e} |r0| {rn:.3e} s1/s0 {:.3} s_alpha/s0 {:.3}",
                         s1 / s0,
