@@ -525,6 +525,18 @@ pub struct SolverConfig {
     /// 0.95 per iteration on the DNT, so α* ≈ 1/(1 − 0.95) = 20. Default 20.
     #[serde(default = "default_extrapolation")]
     pub secant_extrapolation: f64,
+    /// Secant iterations per factorization (-, in [1, 1000]; 1 = factorize every iteration):
+    /// under displacement control a secant phase factorizes its matrix at its first iteration
+    /// and then every this many, and solves with the last factor in between (a chord iteration;
+    /// the secant phase is a linearly converging fixed-point iteration anyway, and its matrix
+    /// changes only where points soften). A consistent phase, and every step under dissipation
+    /// control, factorizes at each iteration. Default 3.
+    #[serde(default = "default_secant_factor_reuse")]
+    pub secant_factor_reuse: usize,
+}
+
+fn default_secant_factor_reuse() -> usize {
+    3
 }
 
 fn default_extrapolation() -> f64 {
@@ -571,6 +583,7 @@ impl Default for SolverConfig {
             viscous_failed_points: true,
             secant_scale: default_secant_scale(),
             secant_extrapolation: default_extrapolation(),
+            secant_factor_reuse: default_secant_factor_reuse(),
             stall_tolerance: None,
             viscosity: 0.0,
             relaxation_steps: 0,
@@ -942,6 +955,14 @@ impl CaseConfig {
             1.0,
             true,
             true,
+        )?;
+        c.range(
+            "solver.secant_factor_reuse",
+            self.solver.secant_factor_reuse as f64,
+            1.0,
+            1e3,
+            false,
+            false,
         )?;
         c.range(
             "solver.max_iterations",

@@ -101,9 +101,30 @@ pub fn quad4_ply(
     k: &mut [f64; 64],
     f: &mut [f64; 8],
 ) -> ElementEnergy {
-    k.fill(0.0);
+    quad4_ply_with(xy, u, thickness, law, points, committed, trial, Some(k), f)
+}
+
+/// [`quad4_ply`] with the tangent optional: `k = None` evaluates the force, the trial states and
+/// the energies only (a chord step will reuse an older factorization). With `Some(k)` the same
+/// numbers as [`quad4_ply`], bit for bit.
+#[allow(clippy::too_many_arguments)]
+pub fn quad4_ply_with(
+    xy: &[[f64; 2]; 4],
+    u: &[f64; 8],
+    thickness: f64,
+    law: &PlyLaw,
+    points: &[ParentPoint],
+    committed: &[PlyPoint],
+    trial: &mut [PlyPoint],
+    mut k: Option<&mut [f64; 64]>,
+    f: &mut [f64; 8],
+) -> ElementEnergy {
+    if let Some(k) = k.as_deref_mut() {
+        k.fill(0.0);
+    }
     f.fill(0.0);
     let mut energy = ElementEnergy::default();
+    let rotation = law.strain_rotation();
     for (p, pt) in points.iter().enumerate() {
         let (d, det) = physical_derivatives(xy, pt[0], pt[1]);
         let dv = pt[2] * det * thickness;
@@ -121,9 +142,15 @@ pub fn quad4_ply(
                 strain[i] += b[i][c] * ui;
             }
         }
-        let r = law.update(&committed[p], &strain, &mut trial[p]);
+        let r = law.update_rotated(&rotation, &committed[p], &strain, &mut trial[p]);
         energy.stored += r.stored * dv;
         energy.dissipated += r.dissipated * dv;
+        let Some(k) = k.as_deref_mut() else {
+            for a in 0..8 {
+                f[a] += (b[0][a] * r.stress[0] + b[1][a] * r.stress[1] + b[2][a] * r.stress[2]) * dv;
+            }
+            continue;
+        };
         // DB (3×8)
         let mut db = [[0.0; 8]; 3];
         for i in 0..3 {
@@ -342,8 +369,29 @@ pub fn interface_kernel(
     k: &mut [f64],
     f: &mut [f64],
 ) -> ElementEnergy {
+    interface_kernel_with(xy, u, lower_len, points, law, mode, committed, trial, out, Some(k), f)
+}
+
+/// [`interface_kernel`] with the tangent optional (`None`: force, states and energies only; with
+/// `Some(k)` the same numbers, bit for bit).
+#[allow(clippy::too_many_arguments)]
+pub fn interface_kernel_with(
+    xy: &[[f64; 2]; 4],
+    u: &[f64],
+    lower_len: usize,
+    points: &[IfPoint],
+    law: InterfaceLaw<'_>,
+    mode: CohesiveMode,
+    committed: &[CohesivePoint],
+    trial: &mut [CohesivePoint],
+    out: &mut [InterfacePointOut],
+    mut k: Option<&mut [f64]>,
+    f: &mut [f64],
+) -> ElementEnergy {
     let n = u.len();
-    k[..n * n].fill(0.0);
+    if let Some(k) = k.as_deref_mut() {
+        k[..n * n].fill(0.0);
+    }
     f[..n].fill(0.0);
     let mut energy = ElementEnergy::default();
     for (p, pt) in points.iter().enumerate() {
@@ -390,6 +438,9 @@ pub fn interface_kernel(
                 let fa = sh[a] * t[c] * da;
                 f[lo + 2 * a + c] -= fa;
                 f[up + 2 * a + c] += fa;
+                let Some(k) = k.as_deref_mut() else {
+                    continue;
+                };
                 for b in 0..4 {
                     let kab = sh[a] * sh[b] * kt[c] * da;
                     let (ia, ib) = (2 * a + c, 2 * b + c);
@@ -468,7 +519,42 @@ pub fn crack_segment(
     k: &mut [f64],
     f: &mut [f64],
 ) -> ElementEnergy {
-    k[..256].fill(0.0);
+    crack_segment_with(
+        u,
+        normal,
+        tangent,
+        thickness,
+        points,
+        law,
+        mode,
+        committed,
+        trial,
+        out,
+        Some(k),
+        f,
+    )
+}
+
+/// [`crack_segment`] with the tangent optional (`None`: force, states and energies only; with
+/// `Some(k)` the same numbers, bit for bit).
+#[allow(clippy::too_many_arguments)]
+pub fn crack_segment_with(
+    u: &[f64; 16],
+    normal: [f64; 2],
+    tangent: [f64; 2],
+    thickness: f64,
+    points: &[[f64; 3]],
+    law: &dyn CohesiveLaw,
+    mode: CohesiveMode,
+    committed: &[CohesivePoint],
+    trial: &mut [CohesivePoint],
+    out: &mut [SegmentPointOut],
+    mut k: Option<&mut [f64]>,
+    f: &mut [f64],
+) -> ElementEnergy {
+    if let Some(k) = k.as_deref_mut() {
+        k[..256].fill(0.0);
+    }
     f[..16].fill(0.0);
     let mut energy = ElementEnergy::default();
     for (p, pt) in points.iter().enumerate() {
@@ -510,6 +596,9 @@ pub fn crack_segment(
                 let fa = sh[a] * t[i] * dl;
                 f[2 * a + i] -= fa;
                 f[8 + 2 * a + i] += fa;
+                let Some(k) = k.as_deref_mut() else {
+                    continue;
+                };
                 for b in 0..4 {
                     for j in 0..2 {
                         let kab = sh[a] * sh[b] * d[i][j] * dl;

@@ -112,8 +112,19 @@ impl PlyLaw {
     /// Constitutive update: from the committed point and the global strain, the trial point and
     /// the response. Pure and allocation free.
     pub fn update(&self, committed: &PlyPoint, strain: &[f64; 3], trial: &mut PlyPoint) -> PlyResponse {
-        let t = self.strain_rotation();
-        let el = mat3_vec(&t, strain);
+        self.update_rotated(&self.strain_rotation(), committed, strain, trial)
+    }
+
+    /// [`PlyLaw::update`] with the strain rotation `t` = [`PlyLaw::strain_rotation`] computed by
+    /// the caller (once per element rather than once per point: the same numbers).
+    pub fn update_rotated(
+        &self,
+        t: &[f64; 9],
+        committed: &PlyPoint,
+        strain: &[f64; 3],
+        trial: &mut PlyPoint,
+    ) -> PlyResponse {
+        let el = mat3_vec(t, strain);
         let ruptured = committed.ruptured;
         let (q11, q22, q12) = self.local_q(ruptured);
         let s1 = q11 * el[0] + q12 * el[1];
@@ -134,7 +145,7 @@ impl PlyLaw {
                 stress[i] += t[k * 3 + i] * local_stress[k];
             }
         }
-        let tangent = rotate_tangent(&t, &local_tangent);
+        let tangent = rotate_tangent(t, &local_tangent);
         let stored = 0.5 * (s1 * el[0] + s2 * el[1]) + 0.5 * tau * tau / self.g12;
         trial.shear = shear_state;
         trial.ruptured = ruptured;

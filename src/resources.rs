@@ -151,7 +151,18 @@ pub enum TangentState {
         /// The border terms were scattered.
         border: bool,
     },
+    /// The last evaluation computed no element matrices ([`SkipElementMatrices`]): a chord step
+    /// solves with the factor it has; a factorization needs the evaluation again, with them.
+    Missing,
 }
+
+/// Whether the element kernels skip their tangent matrices in the next evaluations (force,
+/// trial states and energies only). The solver sets it before the evaluations that a chord step
+/// of a secant phase follows (`solver.secant_factor_reuse`), which reuses an older
+/// factorization; a mechanism added as a system after the kernels that edits the local matrices
+/// ([`crate::components::LocalSystem::k`]) then edits stale numbers that are never scattered.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct SkipElementMatrices(pub bool);
 
 /// Load state of the displacement-controlled driver.
 #[derive(Resource, Clone, Copy, Debug, Default)]

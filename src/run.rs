@@ -121,6 +121,8 @@ pub struct Summary {
     pub cycle_iterations_saved: usize,
     /// Secant-phase Newton steps extrapolated past the full step (`solver.secant_extrapolation`).
     pub secant_extrapolations: usize,
+    /// Secant-phase Newton steps solved with a reused factorization (`solver.secant_factor_reuse`).
+    pub chord_steps: usize,
     /// Relaxation steps at fixed U taken (`solver.relaxation_steps`).
     pub relaxation_steps: usize,
     /// Rupture steps taken (viscous ΔU_min steps through a fibre-rupture cascade).
@@ -248,6 +250,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         cycles_ended: world.resource::<crate::systems::solve::CycleSavings>().phases,
         cycle_iterations_saved: world.resource::<crate::systems::solve::CycleSavings>().iterations,
         secant_extrapolations: world.resource::<crate::systems::solve::SecantExtrapolations>().0,
+        chord_steps: world.resource::<crate::systems::solve::ChordSteps>().0,
         relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,
         rupture_steps: world.resource::<crate::pipeline::RuptureSteps>().0,
         path_following: *world.resource::<crate::pipeline::PathFollowingStats>(),

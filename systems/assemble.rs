@@ -7,10 +7,10 @@ use bevy_ecs::prelude::*;
 
 use crate::assembly::SparsePattern;
 use crate::components::*;
-use crate::element::{crack_segment, interface_kernel, quad4_ply, InterfaceLaw};
+use crate::element::{crack_segment_with, interface_kernel_with, quad4_ply_with, InterfaceLaw};
 use crate::resources::{
-    AssemblyOrder, CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, StageTimers,
-    TangentMode, TangentState,
+    AssemblyOrder, CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, SkipElementMatrices,
+    StageTimers, TangentMode, TangentState,
 };
 use crate::solver::LinearSolver;
 
@@ -90,10 +90,12 @@ pub fn assemble_plies(
         &mut EnergyState,
         Option<&CutElement>,
     )>,
+    skip: Option<Res<SkipElementMatrices>>,
     mut timers: ResMut<StageTimers>,
 ) {
     let t0 = std::time::Instant::now();
     let nodes = &mesh.mesh.nodes;
+    let matrices = !skip.is_some_and(|s| s.0);
     q.par_iter_mut().for_each(|(el, ed, mut ip, mut ls, mut en, cut)| {
         let Ok((ply, params)) = plies.get(el.ply) else {
             return;
@@ -107,7 +109,9 @@ pub fn assemble_plies(
         let ranges = [(0, split), (split, ip.points.len())];
         let n_me = if cut.is_some() { 2 } else { 1 };
         let n = 8 * n_me;
-        ls.k[..n * n].fill(0.0);
+        if matrices {
+            ls.k[..n * n].fill(0.0);
+        }
         en.stored = 0.0;
         en.dissipated = 0.0;
         for (m, &(lo, hi)) in ranges.iter().take(n_me).enumerate() {
@@ -115,7 +119,7 @@ pub fn assemble_plies(
             for (o, &d) in u.iter_mut().zip(&ed.0[8 * m..8 * m + 8]) {
                 *o = dofs.u[d];
             }
-            let e = quad4_ply(
+            let e = quad4_ply_with(
                 &xy,
                 &u,
                 ply.thickness_mm,
@@ -123,13 +127,15 @@ pub fn assemble_plies(
                 &ip.points[lo..hi],
                 &ip.committed[lo..hi],
                 &mut ip.trial[lo..hi],
-                &mut k,
+                matrices.then_some(&mut k),
                 &mut f,
             );
             for a in 0..8 {
                 ls.f[8 * m + a] = f[a];
-                for b in 0..8 {
-                    ls.k[(8 * m + a) * n + 8 * m + b] = k[a * 8 + b];
+                if matrices {
+                    for b in 0..8 {
+                        ls.k[(8 * m + a) * n + 8 * m + b] = k[a * 8 + b];
+                    }
                 }
             }
             en.stored += e.stored;
@@ -151,9 +157,11 @@ pub fn assemble_segments(
         &mut LocalSystem,
         &mut EnergyState,
     )>,
+    skip: Option<Res<SkipElementMatrices>>,
     mut timers: ResMut<StageTimers>,
 ) {
     let t0 = std::time::Instant::now();
+    let matrices = !skip.is_some_and(|s| s.0);
     q.par_iter_mut().for_each(|(seg, ed, mut sp, mut ls, mut en)| {
         let Some(law) = laws.0.get(seg.ply_index).and_then(|l| l.as_ref()) else {
             return;
@@ -164,7 +172,8 @@ pub fn assemble_segments(
         }
         let sp = &mut *sp;
         let ls = &mut *ls;
-        let e = crack_segment(
+        let LocalSystem { k, f } = ls;
+        let e = crack_segment_with(
             &u,
             seg.normal,
             seg.tangent,
@@ -175,8 +184,8 @@ pub fn assemble_segments(
             &sp.committed,
             &mut sp.trial,
             &mut sp.out,
-            &mut ls.k,
-            &mut ls.f,
+            matrices.then_some(k.as_mut_slice()),
+            f,
         );
         en.stored = e.stored;
         en.dissipated = e.dissipated;
@@ -198,10 +207,12 @@ pub fn assemble_interfaces(
         &mut LocalSystem,
         &mut EnergyState,
     )>,
+    skip: Option<Res<SkipElementMatrices>>,
     mut timers: ResMut<StageTimers>,
 ) {
     let t0 = std::time::Instant::now();
     let nodes = &mesh.mesh.nodes;
+    let matrices = !skip.is_some_and(|s| s.0);
     q.par_iter_mut().for_each(|(ie, ed, mut ip, mut ls, mut en)| {
         let xy = ie.nodes.map(|n| nodes[n]);
         let law = match &models.0[ie.index] {
@@ -215,7 +226,8 @@ pub fn assemble_interfaces(
         for (o, &d) in u.iter_mut().zip(&ed.0) {
             *o = dofs.u[d];
         }
-        let e = interface_kernel(
+        let LocalSystem { k, f } = ls;
+        let e = interface_kernel_with(
             &xy,
             &u[..n],
             ip.lower_len,
@@ -225,8 +237,8 @@ pub fn assemble_interfaces(
             &ip.committed,
             &mut ip.trial,
             &mut ip.out,
-            &mut ls.k,
-            &mut ls.f,
+            matrices.then_some(k.as_mut_slice()),
+            f,
         );
         en.stored = e.stored;
         en.dissipated = e.dissipated;
@@ -246,9 +258,11 @@ pub fn scatter_residual(
     mut timers: ResMut<StageTimers>,
     order: Res<AssemblyOrder>,
     q: Query<(&ElementDofs, &LocalSystem)>,
+    skip: Option<Res<SkipElementMatrices>>,
 ) {
     let t0 = std::time::Instant::now();
     let sys = &mut *sys;
+    let matrices = !skip.is_some_and(|s| s.0);
     sys.assemblies += 1;
     sys.force.fill(0.0);
     let predictor = sys.predictor;
@@ -264,7 +278,11 @@ pub fn scatter_residual(
         }
     }
     // The tangent of this evaluation, with the border terms if they are asked for now.
-    sys.tangent = TangentState::Pending { border: sys.border };
+    sys.tangent = if matrices {
+        TangentState::Pending { border: sys.border }
+    } else {
+        TangentState::Missing
+    };
     timers.scatter += t0.elapsed().as_secs_f64();
 }
 

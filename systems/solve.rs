@@ -44,6 +44,11 @@ pub struct CycleSavings {
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct SecantExtrapolations(pub usize);
 
+/// Secant-phase steps solved with the factor of an earlier iteration of the phase (chord steps,
+/// `solver.secant_factor_reuse`) over the run, all attempts.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct ChordSteps(pub usize);
+
 /// Detects a Newton phase caught in a cycle. From its second iteration on, a phase's next
 /// iterate is a function of the current one, (u, U) ↦ (u', U'): the tangent, the correction,
 /// the line search and the backtracking are all computed from the state that the evaluation at
@@ -1087,9 +1092,24 @@ fn newton_iterations(
             };
             du_load = bordered_step(world, &c, &mut b, mode).map_err(|m| (iters, m))?;
         } else {
-            linear_solve(world, &mut b).map_err(|m| (iters, m))?;
+            // A chord iteration in a secant phase (`solver.secant_factor_reuse`): the factor of
+            // the phase's last factorization, which this phase made at its iteration 0 (or in
+            // its predictor step).
+            let secant = world.resource::<crate::resources::TangentMode>().secant;
+            if secant && iters % s.secant_factor_reuse.max(1) != 0 {
+                solve_again(world, &mut b).map_err(|m| (iters, m))?;
+                world.resource_mut::<ChordSteps>().0 += 1;
+            } else {
+                linear_solve(world, &mut b).map_err(|m| (iters, m))?;
+            }
         }
         iters += 1;
+        // The evaluations of this iteration precede a chord step (a secant phase under
+        // displacement control between two factorizations): no element matrices.
+        let chord_next = arc.is_none()
+            && world.resource::<crate::resources::TangentMode>().secant
+            && iters % s.secant_factor_reuse.max(1) != 0;
+        world.insert_resource(crate::resources::SkipElementMatrices(chord_next));
         let s0 = dot(&b, &r);
         if energy0 == 0.0 && arc.is_none() {
             energy0 = s0.abs();
@@ -1174,6 +1194,7 @@ fn newton_iterations(
         }
         // Energy norm of the new residual along the last correction (no lag: the test applies
         // to the iterate just computed).
+        world.insert_resource(crate::resources::SkipElementMatrices(false));
         last_energy = (alpha * s0).abs();
         r = r_new;
         fref = f_new;

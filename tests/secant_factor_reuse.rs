@@ -1,0 +1,96 @@
+//! Chord steps in the secant phases (`solver.secant_factor_reuse`) change how an equilibrium is
+//! found, not which one: on the in-plane double cantilever of DESIGN.md 7.6
+//! (`assets/verification/dcb_split.toml` at le = 0.1 mm, 120 × 19 elements), whose split grows
+//! by augmentation through secant phases, the run that factorizes the secant matrix every 4th
+//! iteration and the one that factorizes it at every iteration end alike.
+//!
+//! ```text
+//!   δ/2 ↑  ┌──────────────────────────────────────┐▒
+//!          │          upper arm, h = 1 mm         │▒
+//!          ╞═══notch═══╡~~split (augmentation)~~> │▒ clamped
+//!          │          lower arm                   │▒
+//!   δ/2 ↓  └──────────────────────────────────────┘▒
+//! ```
+//!
+//! Reference: both runs satisfy the same Newton tolerances (relative residual 1e-6 of the
+//! reaction) at every converged increment, so with the same increments and the same cracks
+//! their loads agree to the convergence tolerance. Asserted: the same number of increments and
+//! cut elements, the reaction at every δ within 1e-6 relative (the residual tolerance; measured
+//! 2.4e-8 at commit time: 792 iterations and factorizations against 742 iterations, 500
+//! factorizations and 242 chord steps); the chord run takes chord steps, and fewer numeric
+//! factorizations per Newton iteration than the run without them (which takes none). The energy
+//! not accounted for at the end is printed, not asserted (the DCB's known miss, see
+//! `tests/dcb_split.rs`).
+
+use std::path::Path;
+
+use afem::components::CutElement;
+use afem::config::CaseConfig;
+use afem::resources::History;
+use afem::run::{run_case, RunOptions, RunOutcome};
+
+fn case(reuse: usize) -> CaseConfig {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dcb_split.toml");
+    let mut case = CaseConfig::load(&path).unwrap();
+    case.mesh.element_size = 0.1;
+    case.mesh.nx = Some(120);
+    case.mesh.ny = Some(19);
+    case.solver.secant_factor_reuse = reuse;
+    case
+}
+
+fn run(reuse: usize) -> RunOutcome {
+    let o = run_case(&case(reuse), &RunOptions::in_memory(1), |_| {}).unwrap();
+    assert!(o.termination.is_success(), "reuse {reuse}: {:?}", o.termination);
+    o
+}
+
+fn cut_elements(o: &mut RunOutcome) -> usize {
+    o.world.query::<&CutElement>().iter(&o.world).count()
+}
+
+#[test]
+fn chord_steps_reach_the_same_equilibria() {
+    let mut every = run(1);
+    let mut chord = run(4);
+    let (s1, s4) = (&every.summary, &chord.summary);
+    println!(
+        "reuse 1: {} iterations, {} factorizations, {} chord steps; reuse 4: {} iterations, {} factorizations, {} chord steps",
+        s1.newton_iterations,
+        s1.numeric_factorizations,
+        s1.chord_steps,
+        s4.newton_iterations,
+        s4.numeric_factorizations,
+        s4.chord_steps
+    );
+    assert_eq!(s1.chord_steps, 0);
+    assert!(s4.chord_steps > 0, "the DCB's secant phases take chord steps");
+    let per_it = |s: &afem::run::Summary| s.numeric_factorizations as f64 / s.newton_iterations as f64;
+    assert!(per_it(s4) < per_it(s1), "{} against {}", per_it(s4), per_it(s1));
+    assert_eq!(cut_elements(&mut every), cut_elements(&mut chord));
+    let (h1, h4) = (every.world.resource::<History>(), chord.world.resource::<History>());
+    assert_eq!(h1.rows.len(), h4.rows.len());
+    let mut worst: f64 = 0.0;
+    for (a, b) in h1.rows.iter().zip(&h4.rows) {
+        assert_eq!(a.applied_displacement_mm.to_bits(), b.applied_displacement_mm.to_bits());
+        let scale = a.reaction_force_n.abs().max(1e-12);
+        let d = (a.reaction_force_n - b.reaction_force_n).abs() / scale;
+        worst = worst.max(d);
+        assert!(
+            d <= 1e-6,
+            "δ {:.4} mm: P {} against {} N",
+            a.applied_displacement_mm,
+            a.reaction_force_n,
+            b.reaction_force_n
+        );
+    }
+    println!("largest relative difference of the reaction: {worst:.3e}");
+    for h in [h1, h4] {
+        let r = h.rows.last().unwrap();
+        let balance = r.external_work_mj - r.stored_energy_mj - r.dissipated_energy_mj;
+        println!(
+            "energy not accounted for at the end: {:.3e} of the work",
+            balance / r.external_work_mj
+        );
+    }
+}
