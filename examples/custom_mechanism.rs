@@ -63,7 +63,10 @@ fn grow_matrix_damage(
     }
 }
 
-/// Step 2: the stiffness effect, run inside every Newton iterate after the ply kernels.
+/// Step 2: the stiffness effect, run inside every Newton iterate after the ply kernels. (In an
+/// evaluation before a chord step the kernels skip their matrices, `SkipElementMatrices`: `k`
+/// then holds numbers of an earlier evaluation that are never scattered, and scaling them again
+/// does no harm; the next evaluation with matrices writes `k` afresh.)
 fn apply_matrix_damage(mut q: Query<(&MatrixDamage, &mut LocalSystem)>) {
     for (m, mut ls) in q.iter_mut() {
         let s = 1.0 - m.d;

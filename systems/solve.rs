@@ -973,6 +973,11 @@ fn newton_iterations(
     // Iteration at which this phase last improved the best iterate (the stall rule's candidate).
     let mut best_at: Option<usize> = None;
     let mut cycle = CycleWatch::new();
+    // Chord steps (`solver.secant_factor_reuse`): whether the next solve reuses the last factor
+    // (its point was evaluated without element matrices), and how many did since the last
+    // factorization. A phase starts with a factorization.
+    let mut chord_planned = false;
+    let mut chords_since_factor = 0usize;
     loop {
         let rn = norm(&r);
         if !rn.is_finite() {
@@ -1092,24 +1097,25 @@ fn newton_iterations(
             };
             du_load = bordered_step(world, &c, &mut b, mode).map_err(|m| (iters, m))?;
         } else {
-            // A chord iteration in a secant phase (`solver.secant_factor_reuse`): the factor of
-            // the phase's last factorization, which this phase made at its iteration 0 (or in
-            // its predictor step).
-            let secant = world.resource::<crate::resources::TangentMode>().secant;
-            if secant && iters % s.secant_factor_reuse.max(1) != 0 {
+            // A chord step in a secant phase (`solver.secant_factor_reuse`): the factor of the
+            // phase's last factorization (this phase factorized at its first solve).
+            if chord_planned {
                 solve_again(world, &mut b).map_err(|m| (iters, m))?;
                 world.resource_mut::<ChordSteps>().0 += 1;
+                chords_since_factor += 1;
             } else {
                 linear_solve(world, &mut b).map_err(|m| (iters, m))?;
+                chords_since_factor = 0;
             }
         }
         iters += 1;
         // The evaluations of this iteration precede a chord step (a secant phase under
-        // displacement control between two factorizations): no element matrices.
-        let chord_next = arc.is_none()
+        // displacement control, fewer than `secant_factor_reuse` − 1 chord steps since its last
+        // factorization): no element matrices.
+        chord_planned = arc.is_none()
             && world.resource::<crate::resources::TangentMode>().secant
-            && iters % s.secant_factor_reuse.max(1) != 0;
-        world.insert_resource(crate::resources::SkipElementMatrices(chord_next));
+            && chords_since_factor + 1 < s.secant_factor_reuse.max(1);
+        world.insert_resource(crate::resources::SkipElementMatrices(chord_planned));
         let s0 = dot(&b, &r);
         if energy0 == 0.0 && arc.is_none() {
             energy0 = s0.abs();
