@@ -87,28 +87,12 @@ pub struct ElementEnergy {
 /// Ply quadrilateral at parent points `points` (weights include any sub-domain Jacobian factor:
 /// the physical weight is `w · det J(ξ, η)`).
 ///
-/// Writes the 8×8 tangent `k` (row-major), the internal force `f` (8) and the trial states; returns
-/// the element energies. `committed`, `trial` and `points` have equal lengths.
+/// Writes the 8×8 tangent `k` (row-major) when one is given (`None`: the force, the trial states
+/// and the energies only, as before a chord step; the same numbers either way), the internal
+/// force `f` (8) and the trial states; returns the element energies. `committed`, `trial` and
+/// `points` have equal lengths.
 #[allow(clippy::too_many_arguments)]
 pub fn quad4_ply(
-    xy: &[[f64; 2]; 4],
-    u: &[f64; 8],
-    thickness: f64,
-    law: &PlyLaw,
-    points: &[ParentPoint],
-    committed: &[PlyPoint],
-    trial: &mut [PlyPoint],
-    k: &mut [f64; 64],
-    f: &mut [f64; 8],
-) -> ElementEnergy {
-    quad4_ply_with(xy, u, thickness, law, points, committed, trial, Some(k), f)
-}
-
-/// [`quad4_ply`] with the tangent optional: `k = None` evaluates the force, the trial states and
-/// the energies only (a chord step will reuse an older factorization). With `Some(k)` the same
-/// numbers as [`quad4_ply`], bit for bit.
-#[allow(clippy::too_many_arguments)]
-pub fn quad4_ply_with(
     xy: &[[f64; 2]; 4],
     u: &[f64; 8],
     thickness: f64,
@@ -145,10 +129,10 @@ pub fn quad4_ply_with(
         let r = law.update_rotated(&rotation, &committed[p], &strain, &mut trial[p]);
         energy.stored += r.stored * dv;
         energy.dissipated += r.dissipated * dv;
+        for a in 0..8 {
+            f[a] += (b[0][a] * r.stress[0] + b[1][a] * r.stress[1] + b[2][a] * r.stress[2]) * dv;
+        }
         let Some(k) = k.as_deref_mut() else {
-            for a in 0..8 {
-                f[a] += (b[0][a] * r.stress[0] + b[1][a] * r.stress[1] + b[2][a] * r.stress[2]) * dv;
-            }
             continue;
         };
         // DB (3×8)
@@ -159,7 +143,6 @@ pub fn quad4_ply_with(
             }
         }
         for a in 0..8 {
-            f[a] += (b[0][a] * r.stress[0] + b[1][a] * r.stress[1] + b[2][a] * r.stress[2]) * dv;
             for c in 0..8 {
                 k[a * 8 + c] += (b[0][a] * db[0][c] + b[1][a] * db[1][c] + b[2][a] * db[2][c]) * dv;
             }
@@ -355,27 +338,9 @@ pub fn secant_tangent(r: &crate::cohesive::CohesiveResponse, sep: [f64; 3], scal
 /// `Δ = Σ_a N_a (u_upper,a − u_lower,a)` with each ply's displacement taken from the mathematical
 /// element that covers g (DESIGN.md 3.3, interfaces over a cut element). `k` is n×n row-major with
 /// n = `u.len()`. Writes trial states and per-point outputs; returns energies.
+/// `k` is optional (`None`: no tangent, the same force, states and energies).
 #[allow(clippy::too_many_arguments)]
 pub fn interface_kernel(
-    xy: &[[f64; 2]; 4],
-    u: &[f64],
-    lower_len: usize,
-    points: &[IfPoint],
-    law: InterfaceLaw<'_>,
-    mode: CohesiveMode,
-    committed: &[CohesivePoint],
-    trial: &mut [CohesivePoint],
-    out: &mut [InterfacePointOut],
-    k: &mut [f64],
-    f: &mut [f64],
-) -> ElementEnergy {
-    interface_kernel_with(xy, u, lower_len, points, law, mode, committed, trial, out, Some(k), f)
-}
-
-/// [`interface_kernel`] with the tangent optional (`None`: force, states and energies only; with
-/// `Some(k)` the same numbers, bit for bit).
-#[allow(clippy::too_many_arguments)]
-pub fn interface_kernel_with(
     xy: &[[f64; 2]; 4],
     u: &[f64],
     lower_len: usize,
@@ -478,7 +443,7 @@ pub fn quad4_interface(
         committed,
         trial,
         out,
-        k,
+        Some(k),
         f,
     )
 }
@@ -504,41 +469,9 @@ pub struct SegmentPointOut {
 /// ```
 ///
 /// `points` are (ξ, η, weight·length). Local dofs `[d1 (8) | d2 (8)]`; `k` 16×16 row-major.
+/// `k` is optional (`None`: no tangent, the same force, states and energies).
 #[allow(clippy::too_many_arguments)]
 pub fn crack_segment(
-    u: &[f64; 16],
-    normal: [f64; 2],
-    tangent: [f64; 2],
-    thickness: f64,
-    points: &[[f64; 3]],
-    law: &dyn CohesiveLaw,
-    mode: CohesiveMode,
-    committed: &[CohesivePoint],
-    trial: &mut [CohesivePoint],
-    out: &mut [SegmentPointOut],
-    k: &mut [f64],
-    f: &mut [f64],
-) -> ElementEnergy {
-    crack_segment_with(
-        u,
-        normal,
-        tangent,
-        thickness,
-        points,
-        law,
-        mode,
-        committed,
-        trial,
-        out,
-        Some(k),
-        f,
-    )
-}
-
-/// [`crack_segment`] with the tangent optional (`None`: force, states and energies only; with
-/// `Some(k)` the same numbers, bit for bit).
-#[allow(clippy::too_many_arguments)]
-pub fn crack_segment_with(
     u: &[f64; 16],
     normal: [f64; 2],
     tangent: [f64; 2],
@@ -674,7 +607,7 @@ mod tests {
         let mut t = [PlyPoint::default(); 4];
         let mut k = [0.0; 64];
         let mut f = [0.0; 8];
-        quad4_ply(&xy, &u, 0.127, &l, &GAUSS_2X2, &c, &mut t, &mut k, &mut f);
+        quad4_ply(&xy, &u, 0.127, &l, &GAUSS_2X2, &c, &mut t, Some(&mut k), &mut f);
         let d = l.elastic_global();
         let sig = crate::material::mat3_vec(&d, &eps);
         for p in &t {
@@ -688,7 +621,7 @@ mod tests {
             ur[2 * a] = -1e-3 * xy[a][1] + 0.1;
             ur[2 * a + 1] = 1e-3 * xy[a][0] - 0.2;
         }
-        quad4_ply(&xy, &ur, 0.127, &l, &GAUSS_2X2, &c, &mut t, &mut k, &mut f);
+        quad4_ply(&xy, &ur, 0.127, &l, &GAUSS_2X2, &c, &mut t, Some(&mut k), &mut f);
         assert!(f.iter().all(|x| x.abs() < 1e-9));
         // K u = f for a linear law
         let mut ku = [0.0; 8];
@@ -697,7 +630,7 @@ mod tests {
                 ku[i] += k[i * 8 + j] * u[j];
             }
         }
-        quad4_ply(&xy, &u, 0.127, &l, &GAUSS_2X2, &c, &mut t, &mut k, &mut f);
+        quad4_ply(&xy, &u, 0.127, &l, &GAUSS_2X2, &c, &mut t, Some(&mut k), &mut f);
         for i in 0..8 {
             assert!((ku[i] - f[i]).abs() < 1e-9 * f.iter().fold(0.0f64, |m, x| m.max(x.abs())));
         }

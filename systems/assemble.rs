@@ -7,7 +7,7 @@ use bevy_ecs::prelude::*;
 
 use crate::assembly::SparsePattern;
 use crate::components::*;
-use crate::element::{crack_segment_with, interface_kernel_with, quad4_ply_with, InterfaceLaw};
+use crate::element::{crack_segment, interface_kernel, quad4_ply, InterfaceLaw};
 use crate::resources::{
     AssemblyOrder, CrackLaws, Dofs, GlobalSystem, InterfaceModel, InterfaceModels, MeshGeometry, SkipElementMatrices,
     StageTimers, TangentMode, TangentState,
@@ -119,7 +119,7 @@ pub fn assemble_plies(
             for (o, &d) in u.iter_mut().zip(&ed.0[8 * m..8 * m + 8]) {
                 *o = dofs.u[d];
             }
-            let e = quad4_ply_with(
+            let e = quad4_ply(
                 &xy,
                 &u,
                 ply.thickness_mm,
@@ -173,7 +173,7 @@ pub fn assemble_segments(
         let sp = &mut *sp;
         let ls = &mut *ls;
         let LocalSystem { k, f } = ls;
-        let e = crack_segment_with(
+        let e = crack_segment(
             &u,
             seg.normal,
             seg.tangent,
@@ -227,7 +227,7 @@ pub fn assemble_interfaces(
             *o = dofs.u[d];
         }
         let LocalSystem { k, f } = ls;
-        let e = interface_kernel_with(
+        let e = interface_kernel(
             &xy,
             &u[..n],
             ip.lower_len,

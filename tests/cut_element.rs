@@ -139,7 +139,7 @@ fn ply_k(xy: &[[f64; 2]; 4], pts: &[[f64; 3]], u: &[f64; 8]) -> (DMatrix<f64>, [
     let mut t = c.clone();
     let mut k = [0.0; 64];
     let mut f = [0.0; 8];
-    let e = quad4_ply(xy, u, T, &law, pts, &c, &mut t, &mut k, &mut f);
+    let e = quad4_ply(xy, u, T, &law, pts, &c, &mut t, Some(&mut k), &mut f);
     (DMatrix::from_row_slice(8, 8, &k), f, e.stored)
 }
 
@@ -161,7 +161,7 @@ fn seg_k(c: &Cut, law: &dyn CohesiveLaw, u: &[f64; 16], committed: &[CohesivePoi
         committed,
         &mut trial,
         &mut out,
-        &mut k,
+        Some(&mut k),
         &mut f,
     );
     (DMatrix::from_row_slice(16, 16, &k), f)
@@ -551,7 +551,7 @@ fn crack_segment_tangent_softening_fd() {
         &committed,
         &mut trial,
         &mut out,
-        &mut k,
+        Some(&mut k),
         &mut f,
     );
     for o in &out {

@@ -114,7 +114,15 @@ fn eval(p: &Patch, q: usize, u: &[f64], l: &PlyLaw) -> ([f64; 64], [f64; 8], [Pl
     let mut k = [0.0; 64];
     let mut f = [0.0; 8];
     quad4_ply(
-        &xy, &ue, THICKNESS, l, &GAUSS_2X2, &committed, &mut trial, &mut k, &mut f,
+        &xy,
+        &ue,
+        THICKNESS,
+        l,
+        &GAUSS_2X2,
+        &committed,
+        &mut trial,
+        Some(&mut k),
+        &mut f,
     );
     (k, f, trial)
 }

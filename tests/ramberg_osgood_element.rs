@@ -103,7 +103,7 @@ impl Element {
             &GAUSS_2X2,
             &self.committed,
             &mut e.trial,
-            &mut e.k,
+            Some(&mut e.k),
             &mut e.f,
         );
         e

@@ -59,7 +59,7 @@ fn eval_mode(u: &[f64; 16], committed: &[CohesivePoint], mode: CohesiveMode) -> 
         committed,
         &mut trial,
         &mut out,
-        &mut k,
+        Some(&mut k),
         &mut f,
     );
     Out {
