@@ -112,39 +112,42 @@ pub fn quad4_ply(
     for (p, pt) in points.iter().enumerate() {
         let (d, det) = physical_derivatives(xy, pt[0], pt[1]);
         let dv = pt[2] * det * thickness;
-        // B (3×8)
-        let mut b = [[0.0; 8]; 3];
-        for a in 0..4 {
-            b[0][2 * a] = d[0][a];
-            b[1][2 * a + 1] = d[1][a];
-            b[2][2 * a] = d[1][a];
-            b[2][2 * a + 1] = d[0][a];
-        }
+        // B (3×8) has two non-zeros per column: column 2a is (∂x N_a, 0, ∂y N_a), column 2a+1
+        // is (0, ∂y N_a, ∂x N_a). The products below skip its structural zeros only, in the order
+        // of the full sums (adding an exact zero leaves a sum unchanged: the same bits).
+        let (dx, dy) = (&d[0], &d[1]);
         let mut strain = [0.0; 3];
-        for i in 0..3 {
-            for (c, ui) in u.iter().enumerate() {
-                strain[i] += b[i][c] * ui;
-            }
+        for a in 0..4 {
+            strain[0] += dx[a] * u[2 * a];
+            strain[1] += dy[a] * u[2 * a + 1];
+            strain[2] += dy[a] * u[2 * a];
+            strain[2] += dx[a] * u[2 * a + 1];
         }
         let r = law.update_rotated(&rotation, &committed[p], &strain, &mut trial[p]);
         energy.stored += r.stored * dv;
         energy.dissipated += r.dissipated * dv;
-        for a in 0..8 {
-            f[a] += (b[0][a] * r.stress[0] + b[1][a] * r.stress[1] + b[2][a] * r.stress[2]) * dv;
+        let st = &r.stress;
+        for a in 0..4 {
+            f[2 * a] += (dx[a] * st[0] + dy[a] * st[2]) * dv;
+            f[2 * a + 1] += (dy[a] * st[1] + dx[a] * st[2]) * dv;
         }
         let Some(k) = k.as_deref_mut() else {
             continue;
         };
-        // DB (3×8)
+        // DB (3×8): column 2a is D (∂x N_a, 0, ∂y N_a), column 2a+1 is D (0, ∂y N_a, ∂x N_a).
+        let t = &r.tangent;
         let mut db = [[0.0; 8]; 3];
         for i in 0..3 {
-            for c in 0..8 {
-                db[i][c] = r.tangent[i * 3] * b[0][c] + r.tangent[i * 3 + 1] * b[1][c] + r.tangent[i * 3 + 2] * b[2][c];
+            for a in 0..4 {
+                db[i][2 * a] = t[i * 3] * dx[a] + t[i * 3 + 2] * dy[a];
+                db[i][2 * a + 1] = t[i * 3 + 1] * dy[a] + t[i * 3 + 2] * dx[a];
             }
         }
-        for a in 0..8 {
+        for a in 0..4 {
+            let (rx, ry) = ((2 * a) * 8, (2 * a + 1) * 8);
             for c in 0..8 {
-                k[a * 8 + c] += (b[0][a] * db[0][c] + b[1][a] * db[1][c] + b[2][a] * db[2][c]) * dv;
+                k[rx + c] += (dx[a] * db[0][c] + dy[a] * db[2][c]) * dv;
+                k[ry + c] += (dy[a] * db[1][c] + dx[a] * db[2][c]) * dv;
             }
         }
     }
