@@ -2,7 +2,12 @@
 //!
 //! The reduced tangent is stored as its lower triangle ([`crate::assembly::SparsePattern`]).
 //! [`LinearSolver::factorize`] runs faer's supernodal/simplicial LDLᵀ (no pivoting, AMD ordering) on
-//! it, which handles the symmetric tangent even when softening makes it indefinite. A zero
+//! it, which handles the symmetric tangent even when softening makes it indefinite. The AMD
+//! permutation is applied to the pattern once per dof topology: the solver keeps the permuted
+//! lower triangle and, per entry, the stored value it takes, so each factorization gathers the
+//! values into it and faer factorizes with the identity ordering. That is the same factor, bit
+//! for bit, as faer's own AMD path, which permutes the whole matrix (building its index arrays)
+//! at every numeric factorization: about a tenth of the factorization time at le = 0.2 mm. A zero
 //! pivot, a non-finite solution or a solution whose residual `‖b − A x‖ / ‖b‖` exceeds
 //! [`LinearSolver::RESIDUAL_LIMIT`] falls back to faer's sparse LU on the full matrix (the
 //! triangle mirrored; the full pattern and its symbolic analysis built on the first fallback and
@@ -12,6 +17,7 @@
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, SymbolicCholesky, SymmetricOrdering,
 };
@@ -58,7 +64,18 @@ pub struct SolverTimes {
 
 /// The cached solver for one dof topology.
 pub struct LinearSolver {
+    /// The stored lower triangle (dof order): the residual check and the LU fallback use it.
     pattern: SymbolicSparseColMat<usize>,
+    /// The lower triangle in the AMD order, which the LDLᵀ factorizes.
+    permuted: SymbolicSparseColMat<usize>,
+    /// For each entry of `permuted`, the index of the stored value it holds.
+    gather: Vec<usize>,
+    /// `permuted`'s values (filled from the stored ones at each factorization).
+    permuted_values: Vec<f64>,
+    /// AMD order: `order[i]` is the dof at position i.
+    order: Vec<usize>,
+    /// Right-hand side / solution in the AMD order.
+    permuted_rhs: Vec<f64>,
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
     factor_mem: MemBuffer,
@@ -79,17 +96,64 @@ impl LinearSolver {
     /// Largest relative residual accepted from LDLᵀ before falling back to LU.
     pub const RESIDUAL_LIMIT: f64 = 1e-8;
 
-    /// Symbolic analysis of a pattern.
+    /// Symbolic analysis of a pattern: faer's AMD ordering (with the parameters of its symbolic
+    /// Cholesky), the pattern permuted by it, and the symbolic factorization of that.
     pub fn new(p: &SparsePattern, mut counters: SolverCounters) -> Result<Self, SolveError> {
         let t0 = std::time::Instant::now();
-        let pattern = SymbolicSparseColMat::new_checked(p.n, p.n, p.col_ptr.clone(), None, p.row_idx.clone());
+        let backend = |e: faer::sparse::FaerError| SolveError::Backend(format!("{e:?}"));
+        let n = p.n;
+        let pattern = SymbolicSparseColMat::new_checked(n, n, p.col_ptr.clone(), None, p.row_idx.clone());
+        let (mut order, mut position) = (vec![0usize; n], vec![0usize; n]);
+        {
+            let mut mem = MemBuffer::try_new(amd::order_maybe_unsorted_scratch::<usize>(n, p.row_idx.len()))
+                .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
+            amd::order_maybe_unsorted(
+                &mut order,
+                &mut position,
+                pattern.as_ref(),
+                CholeskySymbolicParams::default().amd_params,
+                MemStack::new(&mut mem),
+            )
+            .map_err(backend)?;
+        }
+        // The permuted lower triangle (entry (i, j) of the stored one goes to (position[i],
+        // position[j]), reflected below the diagonal) with its gather map, and its transpose (the
+        // upper triangle, which faer's symbolic analysis reads without an ordering).
+        let mut lower: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+        let mut upper: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for j in 0..n {
+            for k in p.col_ptr[j]..p.col_ptr[j + 1] {
+                let (a, b) = (position[p.row_idx[k]], position[j]);
+                let (row, col) = if a >= b { (a, b) } else { (b, a) };
+                lower[col].push((row, k));
+                upper[row].push(col);
+            }
+        }
+        let (mut col_ptr, mut row_idx, mut gather) = (Vec::with_capacity(n + 1), Vec::new(), Vec::new());
+        col_ptr.push(0);
+        for col in &mut lower {
+            col.sort_unstable();
+            row_idx.extend(col.iter().map(|e| e.0));
+            gather.extend(col.iter().map(|e| e.1));
+            col_ptr.push(row_idx.len());
+        }
+        let permuted = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let (mut col_ptr, mut row_idx) = (Vec::with_capacity(n + 1), Vec::new());
+        col_ptr.push(0);
+        for col in &mut upper {
+            col.sort_unstable();
+            row_idx.extend_from_slice(col);
+            col_ptr.push(row_idx.len());
+        }
+        drop(upper);
+        let upper = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         let symbolic = factorize_symbolic_cholesky(
-            pattern.as_ref(),
-            Side::Lower,
-            SymmetricOrdering::Amd,
+            upper.as_ref(),
+            Side::Upper,
+            SymmetricOrdering::Identity,
             CholeskySymbolicParams::default(),
         )
-        .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
+        .map_err(backend)?;
         counters.symbolic_analyses += 1;
         let l_values = vec![0.0; symbolic.len_val()];
         let factor_mem =
@@ -97,8 +161,14 @@ impl LinearSolver {
                 .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
             .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
+        let permuted_values = vec![0.0; gather.len()];
         Ok(Self {
             pattern,
+            permuted,
+            gather,
+            permuted_values,
+            order,
+            permuted_rhs: vec![0.0; n],
             symbolic,
             l_values,
             factor_mem,
@@ -123,7 +193,10 @@ impl LinearSolver {
     /// Numeric factorization of `values` (in pattern order). Falls back to LU on a zero pivot.
     pub fn factorize(&mut self, values: &[f64]) -> Result<(), SolveError> {
         let t0 = std::time::Instant::now();
-        let a = SparseColMatRef::new(self.pattern.as_ref(), values);
+        for (v, &k) in self.permuted_values.iter_mut().zip(&self.gather) {
+            *v = values[k];
+        }
+        let a = SparseColMatRef::new(self.permuted.as_ref(), &self.permuted_values);
         self.counters.numeric_factorizations += 1;
         let res = self.symbolic.factorize_numeric_ldlt::<f64>(
             &mut self.l_values,
@@ -210,16 +283,23 @@ impl LinearSolver {
 
     fn solve_raw(&mut self, x: &mut [f64]) {
         let n = x.len();
-        let mat = MatMut::from_column_major_slice_mut(x, n, 1);
         if self.use_lu {
+            let mat = MatMut::from_column_major_slice_mut(x, n, 1);
             self.lu.as_ref().expect("LU factorized").solve_in_place(mat);
         } else {
+            // In the AMD order, solved, and back (the permutation faer's ordered solve applies).
+            for (xp, &d) in self.permuted_rhs.iter_mut().zip(&self.order) {
+                *xp = x[d];
+            }
             LdltRef::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(
                 Conj::No,
-                mat,
+                MatMut::from_column_major_slice_mut(&mut self.permuted_rhs, n, 1),
                 Par::Seq,
                 MemStack::new(&mut self.solve_mem),
             );
+            for (&xp, &d) in self.permuted_rhs.iter().zip(&self.order) {
+                x[d] = xp;
+            }
         }
     }
 
