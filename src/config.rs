@@ -525,12 +525,12 @@ pub struct SolverConfig {
     /// 0.95 per iteration on the DNT, so α* ≈ 1/(1 − 0.95) = 20. Default 20.
     #[serde(default = "default_extrapolation")]
     pub secant_extrapolation: f64,
-    /// Secant iterations per factorization (-, in [1, 1000]; 1 = factorize every iteration):
-    /// under displacement control a secant phase factorizes its matrix at its first iteration
-    /// and then every this many, and solves with the last factor in between (a chord iteration;
-    /// the secant phase is a linearly converging fixed-point iteration anyway, and its matrix
-    /// changes only where points soften). A consistent phase, and every step under dissipation
-    /// control, factorizes at each iteration. Default 3.
+    /// Secant iterations per factorization (-, in [1, 1000]; 1 = factorize every iteration): a
+    /// secant phase factorizes its matrix at its first iteration and then every this many, and
+    /// solves with the last factor in between (a chord iteration; the secant phase is a
+    /// linearly converging fixed-point iteration anyway, and its matrix changes only where
+    /// points soften). Under dissipation control the border terms of the factorized matrix are
+    /// kept with it. A consistent phase factorizes at each iteration. Default 3.
     #[serde(default = "default_secant_factor_reuse")]
     pub secant_factor_reuse: usize,
 }

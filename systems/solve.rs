@@ -316,7 +316,20 @@ pub fn solve_equilibrium(world: &mut World) {
         let t0 = std::time::Instant::now();
         world.run_schedule(DamageRound);
         if debug_newton() {
-            eprintln!("damage round {round}: changed {}", world.resource::<DamageChanged>().0);
+            let dofs = world.resource::<Dofs>();
+            let sys = world.resource::<GlobalSystem>();
+            let pulled: f64 = dofs
+                .map
+                .prescribed
+                .iter()
+                .filter(|&&(d, _)| dofs.u[d] != 0.0)
+                .map(|&(d, _)| sys.force[d])
+                .sum();
+            eprintln!(
+                "damage round {round}: changed {} iterations {} pulled-end force {pulled:.6e} N",
+                world.resource::<DamageChanged>().0,
+                eq.iterations
+            );
         }
         world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
         let n_ruptured = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
@@ -564,7 +577,9 @@ enum BorderedStep {
 }
 
 /// One bordered step of dissipation control ([`DissipationConstraint`]): on entry `x = −r_f`, on
-/// exit `x = δu_f`; returns δU. A predictor is refused with [`FALLBACK_TO_DISPLACEMENT`] when the
+/// exit `x = δu_f`; returns δU. With `chord` the step solves with the last factorization and
+/// the border terms assembled with it (a chord step of the whole bordered system) instead of
+/// factorizing the tangent of the last evaluation. A predictor is refused with [`FALLBACK_TO_DISPLACEMENT`] when the
 /// response is elastic (secant and tangent stiffness equal to 0.1 %). The denominator ½(P₀ − U₀K_t) is positive while the response
 /// hardens or softens stably (δU > 0) and negative on a snap-back (K_t above the secant
 /// stiffness: δU < 0, U falls with the load).
@@ -573,9 +588,14 @@ fn bordered_step(
     c: &DissipationConstraint,
     x: &mut [f64],
     mode: BorderedStep,
+    chord: bool,
 ) -> Result<f64, String> {
     let (u, p) = load_point(world);
-    linear_solve(world, x)?;
+    if chord {
+        solve_again(world, x)?;
+    } else {
+        linear_solve(world, x)?;
+    }
     if mode == BorderedStep::FixedU {
         return Ok(0.0);
     }
@@ -1084,6 +1104,10 @@ fn newton_iterations(
         }
         let mut b: Vec<f64> = r.iter().map(|x| -x).collect();
         let mut du_load = 0.0;
+        // A chord step in a secant phase (`solver.secant_factor_reuse`) solves with the factor of
+        // the phase's last factorization (a phase factorizes at its first solve); under
+        // dissipation control the border terms of that factorization's matrix stay with it (the
+        // bordered system is frozen as a whole).
         if let Some(c) = arc {
             // After an insertion (a later round) the first iterate is taken at fixed U: the new
             // crack's tangent is still that of its rising branch, and the constraint linearised
@@ -1095,25 +1119,23 @@ fn newton_iterations(
             } else {
                 BorderedStep::Corrector
             };
-            du_load = bordered_step(world, &c, &mut b, mode).map_err(|m| (iters, m))?;
+            du_load = bordered_step(world, &c, &mut b, mode, chord_planned).map_err(|m| (iters, m))?;
+        } else if chord_planned {
+            solve_again(world, &mut b).map_err(|m| (iters, m))?;
         } else {
-            // A chord step in a secant phase (`solver.secant_factor_reuse`): the factor of the
-            // phase's last factorization (this phase factorized at its first solve).
-            if chord_planned {
-                solve_again(world, &mut b).map_err(|m| (iters, m))?;
-                world.resource_mut::<ChordSteps>().0 += 1;
-                chords_since_factor += 1;
-            } else {
-                linear_solve(world, &mut b).map_err(|m| (iters, m))?;
-                chords_since_factor = 0;
-            }
+            linear_solve(world, &mut b).map_err(|m| (iters, m))?;
+        }
+        if chord_planned {
+            world.resource_mut::<ChordSteps>().0 += 1;
+            chords_since_factor += 1;
+        } else {
+            chords_since_factor = 0;
         }
         iters += 1;
-        // The evaluations of this iteration precede a chord step (a secant phase under
-        // displacement control, fewer than `secant_factor_reuse` − 1 chord steps since its last
-        // factorization): no element matrices.
-        chord_planned = arc.is_none()
-            && world.resource::<crate::resources::TangentMode>().secant
+        // The evaluations of this iteration precede a chord step (a secant phase, fewer than
+        // `secant_factor_reuse` − 1 chord steps since its last factorization): no element
+        // matrices.
+        chord_planned = world.resource::<crate::resources::TangentMode>().secant
             && chords_since_factor + 1 < s.secant_factor_reuse.max(1);
         world.insert_resource(crate::resources::SkipElementMatrices(chord_planned));
         let s0 = dot(&b, &r);

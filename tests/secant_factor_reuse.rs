@@ -2,7 +2,8 @@
 //! found, not which one: on the in-plane double cantilever of DESIGN.md 7.6
 //! (`assets/verification/dcb_split.toml` at le = 0.1 mm, 120 × 19 elements), whose split grows
 //! by augmentation through secant phases, the run that factorizes the secant matrix every 4th
-//! iteration and the one that factorizes it at every iteration end alike.
+//! iteration and the one that factorizes it at every iteration end alike, under displacement
+//! control and under dissipation control (the second test).
 //!
 //! ```text
 //!   δ/2 ↑  ┌──────────────────────────────────────┐▒
@@ -93,4 +94,61 @@ fn chord_steps_reach_the_same_equilibria() {
             balance / r.external_work_mj
         );
     }
+}
+
+/// Under dissipation control (from δ = 0.2 mm, a fixed τ = 0.004 mJ per increment, no growth of
+/// τ, so that both runs take the same increments) the secant phases' chord steps solve the
+/// bordered system with the last factor and the border terms assembled with it. Asserted: the
+/// same number of increments and cut elements, U, P and the dissipated energy at every increment
+/// within 1e-5 relative (both runs meet the residual tolerance 1e-6 of the reaction and the
+/// constraint; measured at most 1.1e-6), chord steps taken and fewer factorizations (measured:
+/// 634 iterations, 538 factorizations, 126 chord steps against 655 iterations and 685
+/// factorizations).
+#[test]
+fn bordered_chord_steps_reach_the_same_equilibria() {
+    let run_dissipation = |reuse: usize| {
+        let mut c = case(reuse);
+        c.solver.path_following = afem::config::PathFollowing::Dissipation;
+        c.solver.dissipation_from = Some(0.2);
+        c.solver.dissipation_step = Some(0.004);
+        c.solver.easy_iterations = 0;
+        let o = run_case(&c, &RunOptions::in_memory(1), |_| {}).unwrap();
+        assert!(o.termination.is_success(), "reuse {reuse}: {:?}", o.termination);
+        assert!(o.summary.path_following.dissipation_steps > 10, "reuse {reuse}");
+        o
+    };
+    let mut every = run_dissipation(1);
+    let mut chord = run_dissipation(4);
+    let (s1, s4) = (&every.summary, &chord.summary);
+    println!(
+        "reuse 1: {} iterations, {} factorizations; reuse 4: {} iterations, {} factorizations, {} chord steps",
+        s1.newton_iterations,
+        s1.numeric_factorizations,
+        s4.newton_iterations,
+        s4.numeric_factorizations,
+        s4.chord_steps
+    );
+    assert_eq!(s1.chord_steps, 0);
+    assert!(s4.chord_steps > 0);
+    assert!(s4.numeric_factorizations < s1.numeric_factorizations);
+    assert_eq!(cut_elements(&mut every), cut_elements(&mut chord));
+    let (h1, h4) = (every.world.resource::<History>(), chord.world.resource::<History>());
+    assert_eq!(h1.rows.len(), h4.rows.len());
+    let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(1e-12);
+    let mut worst: f64 = 0.0;
+    for (a, b) in h1.rows.iter().zip(&h4.rows) {
+        let d = rel(a.applied_displacement_mm, b.applied_displacement_mm)
+            .max(rel(a.reaction_force_n, b.reaction_force_n))
+            .max(rel(a.dissipated_energy_mj, b.dissipated_energy_mj));
+        assert!(
+            d <= 1e-5,
+            "U {} / {} mm, P {} / {} N",
+            a.applied_displacement_mm,
+            b.applied_displacement_mm,
+            a.reaction_force_n,
+            b.reaction_force_n
+        );
+        worst = worst.max(d);
+    }
+    println!("largest relative difference of U, P, D: {worst:.3e}");
 }
