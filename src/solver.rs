@@ -5,9 +5,11 @@
 //! it, which handles the symmetric tangent even when softening makes it indefinite. The AMD
 //! permutation is applied to the pattern once per dof topology: the solver keeps the permuted
 //! lower triangle and, per entry, the stored value it takes, so each factorization gathers the
-//! values into it and faer factorizes with the identity ordering. That is the same factor, bit
-//! for bit, as faer's own AMD path, which permutes the whole matrix (building its index arrays)
-//! at every numeric factorization: about a tenth of the factorization time at le = 0.2 mm. A zero
+//! values into it and faer factorizes with the identity ordering. On the supernodal path (every
+//! DNT mesh) that is the same factor, bit for bit, as faer's own AMD path, which permutes the
+//! whole matrix (building its index arrays) at every numeric factorization: about a tenth of the
+//! factorization time at le = 0.2 mm. (faer's simplicial path, which it picks for small sparse
+//! systems, sums in the order of the permuted entries, so there the last bits may differ.) A zero
 //! pivot, a non-finite solution or a solution whose residual `‖b − A x‖ / ‖b‖` exceeds
 //! [`LinearSolver::RESIDUAL_LIMIT`] falls back to faer's sparse LU on the full matrix (the
 //! triangle mirrored; the full pattern and its symbolic analysis built on the first fallback and
@@ -118,35 +120,60 @@ impl LinearSolver {
         }
         // The permuted lower triangle (entry (i, j) of the stored one goes to (position[i],
         // position[j]), reflected below the diagonal) with its gather map, and its transpose (the
-        // upper triangle, which faer's symbolic analysis reads without an ordering).
-        let mut lower: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
-        let mut upper: Vec<Vec<usize>> = vec![Vec::new(); n];
+        // upper triangle, which faer's symbolic analysis reads without an ordering). Counting
+        // sorts: entries by permuted column, rows sorted within each column.
+        let nnz = p.row_idx.len();
+        let permuted_of = |k: usize, j: usize| {
+            let (a, b) = (position[p.row_idx[k]], position[j]);
+            if a >= b {
+                (a, b)
+            } else {
+                (b, a)
+            }
+        };
+        let mut col_ptr = vec![0usize; n + 1];
         for j in 0..n {
             for k in p.col_ptr[j]..p.col_ptr[j + 1] {
-                let (a, b) = (position[p.row_idx[k]], position[j]);
-                let (row, col) = if a >= b { (a, b) } else { (b, a) };
-                lower[col].push((row, k));
-                upper[row].push(col);
+                col_ptr[permuted_of(k, j).1 + 1] += 1;
             }
         }
-        let (mut col_ptr, mut row_idx, mut gather) = (Vec::with_capacity(n + 1), Vec::new(), Vec::new());
-        col_ptr.push(0);
-        for col in &mut lower {
-            col.sort_unstable();
-            row_idx.extend(col.iter().map(|e| e.0));
-            gather.extend(col.iter().map(|e| e.1));
-            col_ptr.push(row_idx.len());
+        for c in 0..n {
+            col_ptr[c + 1] += col_ptr[c];
+        }
+        let mut next = col_ptr.clone();
+        let mut entries = vec![(0usize, 0usize); nnz];
+        for j in 0..n {
+            for k in p.col_ptr[j]..p.col_ptr[j + 1] {
+                let (row, col) = permuted_of(k, j);
+                entries[next[col]] = (row, k);
+                next[col] += 1;
+            }
+        }
+        for c in 0..n {
+            entries[col_ptr[c]..col_ptr[c + 1]].sort_unstable();
+        }
+        let row_idx: Vec<usize> = entries.iter().map(|e| e.0).collect();
+        let gather: Vec<usize> = entries.iter().map(|e| e.1).collect();
+        drop(entries);
+        // Transpose: column c of the upper triangle holds the columns of row c of the lower one,
+        // in increasing order when the lower triangle is walked column by column.
+        let mut up_ptr = vec![0usize; n + 1];
+        for &r in &row_idx {
+            up_ptr[r + 1] += 1;
+        }
+        for c in 0..n {
+            up_ptr[c + 1] += up_ptr[c];
+        }
+        let mut up_next = up_ptr.clone();
+        let mut up_rows = vec![0usize; nnz];
+        for c in 0..n {
+            for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
+                up_rows[up_next[r]] = c;
+                up_next[r] += 1;
+            }
         }
         let permuted = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-        let (mut col_ptr, mut row_idx) = (Vec::with_capacity(n + 1), Vec::new());
-        col_ptr.push(0);
-        for col in &mut upper {
-            col.sort_unstable();
-            row_idx.extend_from_slice(col);
-            col_ptr.push(row_idx.len());
-        }
-        drop(upper);
-        let upper = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let upper = SymbolicSparseColMat::new_checked(n, n, up_ptr, None, up_rows);
         let symbolic = factorize_symbolic_cholesky(
             upper.as_ref(),
             Side::Upper,
@@ -353,6 +380,88 @@ mod tests {
         s.solve(&vals, &mut x).unwrap();
         assert_eq!(s.counters.symbolic_analyses, 1);
         assert_eq!(s.counters.numeric_factorizations, 2);
+    }
+
+    /// Reference: faer's own AMD path (`SymmetricOrdering::Amd`, the matrix permuted inside each
+    /// numeric factorization and each solve). On the supernodal path the solver's pre-permuted
+    /// pattern must give the same factor and the same solution bit for bit: the pattern of
+    /// bilinear quadrilaterals on a 70 × 50 grid of nodes with two unknowns each (7 000 dofs),
+    /// with values that make it indefinite.
+    #[test]
+    fn pre_permuted_factor_is_faers_amd_factor_bit_for_bit() {
+        let (nx, ny) = (70, 50);
+        let n = 2 * nx * ny;
+        let map = DofMap::new(n, &[]);
+        let node = |i: usize, j: usize| i + nx * j;
+        let mut elems: Vec<Vec<usize>> = Vec::new();
+        for j in 0..ny - 1 {
+            for i in 0..nx - 1 {
+                let quad = [node(i, j), node(i + 1, j), node(i + 1, j + 1), node(i, j + 1)];
+                elems.push(quad.iter().flat_map(|&a| [2 * a, 2 * a + 1]).collect());
+            }
+        }
+        let p = SparsePattern::build(&map, elems.iter().map(|e| &e[..]));
+        let mut vals = vec![0.0; p.nnz()];
+        for j in 0..n {
+            for k in p.col_ptr[j]..p.col_ptr[j + 1] {
+                let i = p.row_idx[k];
+                vals[k] = if i == j {
+                    4.0 - 0.3 * ((j % 7) as f64)
+                } else if i / 2 == j / 2 {
+                    0.5
+                } else {
+                    -1.0 + 1e-3 * ((i + 3 * j) % 11) as f64
+                };
+            }
+        }
+        let mut s = LinearSolver::new(&p, SolverCounters::default()).unwrap();
+        s.factorize(&vals).unwrap();
+        assert!(!s.use_lu);
+        let b: Vec<f64> = (0..n).map(|i| ((i * 37) % 13) as f64 - 6.0).collect();
+        let mut x = b.clone();
+        s.solve(&vals, &mut x).unwrap();
+
+        let pattern = SymbolicSparseColMat::new_checked(n, n, p.col_ptr.clone(), None, p.row_idx.clone());
+        let symbolic = factorize_symbolic_cholesky(
+            pattern.as_ref(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .unwrap();
+        use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
+        assert!(matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_)));
+        assert!(matches!(s.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_)));
+        let mut l = vec![0.0; symbolic.len_val()];
+        let mut mem = MemBuffer::new(symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()));
+        symbolic
+            .factorize_numeric_ldlt::<f64>(
+                &mut l,
+                SparseColMatRef::new(pattern.as_ref(), &vals),
+                Side::Lower,
+                LdltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .unwrap();
+        let mut y = b.clone();
+        let mut mem = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
+        LdltRef::new(&symbolic, &l).solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(&mut y, n, 1),
+            Par::Seq,
+            MemStack::new(&mut mem),
+        );
+        assert_eq!(l.len(), s.l_values.len());
+        assert!(
+            l.iter().zip(&s.l_values).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "factors differ"
+        );
+        assert!(
+            x.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "solutions differ"
+        );
     }
 
     /// Reference: A = [[0, 1, 0], [1, 0, 0], [0, 0, 2]] is regular but has no unpivoted LDLᵀ
