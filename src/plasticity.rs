@@ -477,6 +477,60 @@ mod tests {
         assert!(rel(coarse.state.accumulated, fine.state.accumulated) < 1e-10);
     }
 
+    /// The return map against the root of h(s) = α (τ0/G)(s/τ0)^n − κ_n − (|τtr| − s)/G found by
+    /// 200 bisections on [0, |τtr|] (to the last bit), over mild plasticity (a return of a few
+    /// per cent of |τtr|) and strong plasticity (large strain steps from a hardened state), and
+    /// over an n that is an integer: the stress to 1e-13
+    /// relative, the tangent to 1e-11 relative of G / (1 + n α (s/τ0)^(n−1)) at that root, the
+    /// plastic increment to 1e-13 of |τtr|/G.
+    #[test]
+    fn return_map_solves_the_consistency_condition() {
+        let models = [M, RambergOsgood { n: 3.0, ..M }];
+        let mut checked = 0;
+        for m in models {
+            let a = m.alpha * m.tau0 / m.g12;
+            for kappa in [0.0, 1e-6, 1e-4, 3e-3] {
+                let committed = ShearState {
+                    plastic_strain: kappa,
+                    accumulated: kappa,
+                };
+                for dg in [1e-5, 1e-4, 1e-3, 3e-3, 1e-2, 5e-2, 0.2] {
+                    let gamma = kappa + m.yield_stress(kappa) / m.g12 + dg;
+                    let r = m.return_map(&committed, gamma);
+                    let s_tr = m.g12 * (gamma - kappa);
+                    let h = |s: f64| a * (s / m.tau0).powf(m.n) - kappa - (s_tr - s) / m.g12;
+                    let (mut lo, mut hi) = (0.0_f64, s_tr);
+                    for _ in 0..200 {
+                        let mid = 0.5 * (lo + hi);
+                        if h(mid) > 0.0 {
+                            hi = mid;
+                        } else {
+                            lo = mid;
+                        }
+                    }
+                    let root = 0.5 * (lo + hi);
+                    assert!(
+                        rel(r.stress, root) < 1e-13,
+                        "n {} κ {kappa} dγ {dg}: {} vs {root}",
+                        m.n,
+                        r.stress
+                    );
+                    let tangent = m.g12 / (1.0 + m.n * m.alpha * (root / m.tau0).powf(m.n - 1.0));
+                    assert!(rel(r.tangent, tangent) < 1e-11, "n {} κ {kappa} dγ {dg}: tangent", m.n);
+                    // Δκ = (|τtr| − s)/G: a difference of the two stresses, to 1e-13 of |τtr|.
+                    let d_kappa = r.state.accumulated - kappa;
+                    assert!(
+                        (d_kappa * m.g12 - (s_tr - root)).abs() < 1e-13 * s_tr,
+                        "n {} κ {kappa} dγ {dg}: Δκ",
+                        m.n
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 56);
+    }
+
     #[test]
     fn consistent_tangent_matches_finite_differences() {
         let g70 = M.strain_on_curve(70.0);
