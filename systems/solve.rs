@@ -316,15 +316,7 @@ pub fn solve_equilibrium(world: &mut World) {
         let t0 = std::time::Instant::now();
         world.run_schedule(DamageRound);
         if debug_newton() {
-            let dofs = world.resource::<Dofs>();
-            let sys = world.resource::<GlobalSystem>();
-            let pulled: f64 = dofs
-                .map
-                .prescribed
-                .iter()
-                .filter(|&&(d, _)| dofs.u[d] != 0.0)
-                .map(|&(d, _)| sys.force[d])
-                .sum();
+            let pulled = conjugate_load(world.resource::<Dofs>(), &world.resource::<GlobalSystem>().force);
             eprintln!(
                 "damage round {round}: changed {} iterations {} pulled-end force {pulled:.6e} N",
                 world.resource::<DamageChanged>().0,
@@ -591,11 +583,7 @@ fn bordered_step(
     chord: bool,
 ) -> Result<f64, String> {
     let (u, p) = load_point(world);
-    if chord {
-        solve_again(world, x)?;
-    } else {
-        linear_solve(world, x)?;
-    }
+    solve_step(world, x, chord)?;
     if mode == BorderedStep::FixedU {
         return Ok(0.0);
     }
@@ -645,6 +633,16 @@ fn solve_again(world: &mut World, b: &mut [f64]) -> Result<(), String> {
     let sol = solver.times.solve;
     world.resource_mut::<StageTimers>().solve += sol;
     Ok(())
+}
+
+/// Solves K x = b: with the last factorization (a chord step) or after factorizing the tangent
+/// of the last evaluation.
+fn solve_step(world: &mut World, b: &mut [f64], chord: bool) -> Result<(), String> {
+    if chord {
+        solve_again(world, b)
+    } else {
+        linear_solve(world, b)
+    }
 }
 
 /// Factorizes the current tangent and solves K x = b.
@@ -1120,10 +1118,8 @@ fn newton_iterations(
                 BorderedStep::Corrector
             };
             du_load = bordered_step(world, &c, &mut b, mode, chord_planned).map_err(|m| (iters, m))?;
-        } else if chord_planned {
-            solve_again(world, &mut b).map_err(|m| (iters, m))?;
         } else {
-            linear_solve(world, &mut b).map_err(|m| (iters, m))?;
+            solve_step(world, &mut b, chord_planned).map_err(|m| (iters, m))?;
         }
         if chord_planned {
             world.resource_mut::<ChordSteps>().0 += 1;

@@ -40,10 +40,32 @@ fn case(reuse: usize) -> CaseConfig {
     case
 }
 
-fn run(reuse: usize) -> RunOutcome {
-    let o = run_case(&case(reuse), &RunOptions::in_memory(1), |_| {}).unwrap();
-    assert!(o.termination.is_success(), "reuse {reuse}: {:?}", o.termination);
+fn run_config(c: &CaseConfig) -> RunOutcome {
+    let o = run_case(c, &RunOptions::in_memory(1), |_| {}).unwrap();
+    assert!(
+        o.termination.is_success(),
+        "reuse {}: {:?}",
+        c.solver.secant_factor_reuse,
+        o.termination
+    );
     o
+}
+
+fn run(reuse: usize) -> RunOutcome {
+    run_config(&case(reuse))
+}
+
+/// Prints the work of the two runs (factorize every iteration, and with chord steps).
+fn print_work(s1: &afem::run::Summary, s4: &afem::run::Summary) {
+    println!(
+        "reuse 1: {} iterations, {} factorizations, {} chord steps; reuse 4: {} iterations, {} factorizations, {} chord steps",
+        s1.newton_iterations,
+        s1.numeric_factorizations,
+        s1.chord_steps,
+        s4.newton_iterations,
+        s4.numeric_factorizations,
+        s4.chord_steps
+    );
 }
 
 fn cut_elements(o: &mut RunOutcome) -> usize {
@@ -55,15 +77,7 @@ fn chord_steps_reach_the_same_equilibria() {
     let mut every = run(1);
     let mut chord = run(4);
     let (s1, s4) = (&every.summary, &chord.summary);
-    println!(
-        "reuse 1: {} iterations, {} factorizations, {} chord steps; reuse 4: {} iterations, {} factorizations, {} chord steps",
-        s1.newton_iterations,
-        s1.numeric_factorizations,
-        s1.chord_steps,
-        s4.newton_iterations,
-        s4.numeric_factorizations,
-        s4.chord_steps
-    );
+    print_work(s1, s4);
     assert_eq!(s1.chord_steps, 0);
     assert!(s4.chord_steps > 0, "the DCB's secant phases take chord steps");
     let per_it = |s: &afem::run::Summary| s.numeric_factorizations as f64 / s.newton_iterations as f64;
@@ -112,22 +126,14 @@ fn bordered_chord_steps_reach_the_same_equilibria() {
         c.solver.dissipation_from = Some(0.2);
         c.solver.dissipation_step = Some(0.004);
         c.solver.easy_iterations = 0;
-        let o = run_case(&c, &RunOptions::in_memory(1), |_| {}).unwrap();
-        assert!(o.termination.is_success(), "reuse {reuse}: {:?}", o.termination);
+        let o = run_config(&c);
         assert!(o.summary.path_following.dissipation_steps > 10, "reuse {reuse}");
         o
     };
     let mut every = run_dissipation(1);
     let mut chord = run_dissipation(4);
     let (s1, s4) = (&every.summary, &chord.summary);
-    println!(
-        "reuse 1: {} iterations, {} factorizations; reuse 4: {} iterations, {} factorizations, {} chord steps",
-        s1.newton_iterations,
-        s1.numeric_factorizations,
-        s4.newton_iterations,
-        s4.numeric_factorizations,
-        s4.chord_steps
-    );
+    print_work(s1, s4);
     assert_eq!(s1.chord_steps, 0);
     assert!(s4.chord_steps > 0);
     assert!(s4.numeric_factorizations < s1.numeric_factorizations);
