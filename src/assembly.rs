@@ -173,6 +173,20 @@ pub fn scatter_matrix_range(slots: &[u32], k: &[f64], lo: u32, values: &mut [f64
     }
 }
 
+/// Scatters one element's force into one range of the global force vector: `force[dof − lo] += f`
+/// for every dof of the element in `lo .. lo + force.len()` (one thread's share of a parallel
+/// scatter).
+#[inline]
+pub fn scatter_vector_range(dofs: &[usize], f: &[f64], lo: usize, force: &mut [f64]) {
+    let len = force.len();
+    for (&dof, &fv) in dofs.iter().zip(f) {
+        let local = dof.wrapping_sub(lo);
+        if local < len {
+            force[local] += fv;
+        }
+    }
+}
+
 /// The tangent predictor's term of one element: `rhs[free(a)] −= Σ_b k_ab du_b` over the
 /// prescribed dofs b with increments `du`.
 #[inline]
@@ -298,6 +312,39 @@ mod tests {
             );
         }
         assert!(whole.iter().any(|v| *v != 0.0));
+    }
+
+    /// Reference: the force scatter split into dof ranges (any number of them) gives the same
+    /// bits as the serial sum `force[dof] += f` in element order, with the dof lists of a
+    /// sparse assembly (repeated dofs within and across elements).
+    #[test]
+    fn range_split_force_scatter_is_bit_identical() {
+        let dofs: Vec<Vec<usize>> = (0..50usize)
+            .map(|e| (0..12).map(|a| (e * 5 + a * 11) % 83).collect())
+            .collect();
+        let fs: Vec<Vec<f64>> = (0..50)
+            .map(|e| (0..12).map(|a| ((e * 12 + a) as f64 * 0.377).cos() * 1e2).collect())
+            .collect();
+        let mut serial = vec![0.0; 83];
+        for (d, f) in dofs.iter().zip(&fs) {
+            for (&i, &v) in d.iter().zip(f) {
+                serial[i] += v;
+            }
+        }
+        for parts in [1usize, 2, 3, 8] {
+            let chunk = 83usize.div_ceil(parts);
+            let mut split = vec![0.0; 83];
+            for (c, v) in split.chunks_mut(chunk).enumerate() {
+                for (d, f) in dofs.iter().zip(&fs) {
+                    scatter_vector_range(d, f, c * chunk, v);
+                }
+            }
+            assert!(
+                serial.iter().zip(&split).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{parts} ranges"
+            );
+        }
+        assert!(serial.iter().all(|v| *v != 0.0));
     }
 
     /// Reference: the symmetric product from the lower triangle equals the dense product of the

@@ -247,8 +247,8 @@ pub fn assemble_interfaces(
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
-/// Scatters all local forces into the global internal force, serially in the stable
-/// [`AssemblyOrder`] (and, for the tangent predictor, the prescribed-increment term, which needs
+/// Scatters all local forces into the global internal force in the stable [`AssemblyOrder`],
+/// in parallel over ranges of the force vector like [`scatter_tangent`] (and, for the tangent predictor, the prescribed-increment term, which needs
 /// the element matrices of this evaluation). The element matrices stay in the entities'
 /// [`LocalSystem`]s: the global tangent is scattered only when a factorization needs it
 /// ([`scatter_tangent`]), so a line-search trial or a final residual check costs no matrix scatter.
@@ -269,12 +269,31 @@ pub fn scatter_residual(
     if predictor {
         sys.predictor_rhs.fill(0.0);
     }
-    for (d, l) in order.entities.iter().filter_map(|&e| q.get(e).ok()) {
-        for (&dof, &f) in d.0.iter().zip(&l.f) {
-            sys.force[dof] += f;
+    let items: Vec<(&[usize], &LocalSystem)> = order
+        .entities
+        .iter()
+        .filter_map(|&e| q.get(e).ok())
+        .map(|(d, l)| (d.0.as_slice(), l))
+        .collect();
+    // One contiguous range of the force vector per thread; each thread adds, in the stable
+    // order, the element forces on its dofs: every entry summed in the same order for any
+    // thread count.
+    let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+    let chunk = sys.force.len().div_ceil(pool.thread_num().max(1)).max(1);
+    let shared = &items;
+    pool.scope(|scope| {
+        for (c, force) in sys.force.chunks_mut(chunk).enumerate() {
+            scope.spawn(async move {
+                let lo = c * chunk;
+                for &(d, l) in shared {
+                    crate::assembly::scatter_vector_range(d, &l.f, lo, force);
+                }
+            });
         }
-        if predictor {
-            crate::assembly::scatter_predictor(&dofs.map, &d.0, &l.k, &dofs.du_prescribed, &mut sys.predictor_rhs);
+    });
+    if predictor {
+        for &(d, l) in &items {
+            crate::assembly::scatter_predictor(&dofs.map, d, &l.k, &dofs.du_prescribed, &mut sys.predictor_rhs);
         }
     }
     // The tangent of this evaluation, with the border terms if they are asked for now.
