@@ -103,6 +103,8 @@ pub struct Summary {
     pub symbolic_analyses: usize,
     /// Numeric factorizations performed.
     pub numeric_factorizations: usize,
+    /// Factorizations that fell back to the pivoted LBLᵀ (zero pivot or inaccurate LDLᵀ).
+    pub lblt_fallbacks: usize,
     /// LU fallbacks.
     pub lu_fallbacks: usize,
     /// Assemblies: evaluations of every element at a trial state, with the scatter of the
@@ -214,6 +216,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         newton_iterations: h.rows.iter().map(|r| r.newton_iterations).sum(),
         symbolic_analyses: sys.counters.symbolic_analyses,
         numeric_factorizations: sys.counters.numeric_factorizations,
+        lblt_fallbacks: sys.counters.lblt_fallbacks,
         lu_fallbacks: sys.counters.lu_fallbacks,
         assemblies: sys.assemblies,
         stage_times_s: *world.resource::<StageTimers>(),

@@ -11,17 +11,21 @@
 //! factorization time at le = 0.2 mm. (faer's simplicial path, which it picks for small sparse
 //! systems, sums in the order of the permuted entries, so there the last bits may differ.) A zero
 //! pivot, a non-finite solution or a solution whose residual `‖b − A x‖ / ‖b‖` exceeds
-//! [`LinearSolver::RESIDUAL_LIMIT`] falls back to faer's sparse LU on the full matrix (the
-//! triangle mirrored; the full pattern and its symbolic analysis built on the first fallback and
-//! cached). Counters report every symbolic analysis and
-//! numeric factorization so that tests can check the "symbolic once" rule.
+//! [`LinearSolver::RESIDUAL_LIMIT`] falls back first to faer's Bunch–Kaufman LBLᵀ, pivoted
+//! (1×1 or 2×2 pivots) within each supernode, on the same symbolic structure and in the same
+//! factor storage, so without more memory; and if its solution fails the same check, to faer's
+//! sparse LU on the full matrix (the triangle mirrored; the full pattern and its symbolic
+//! analysis built on the first fallback and cached), which needs about three times the memory of
+//! the LDLᵀ factor. Counters report every symbolic analysis, numeric factorization and fallback
+//! so that tests can check the "symbolic once" rule.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::solvers::Solve;
+use faer::perm::PermRef;
 use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, IntranodeLbltRef, LdltRef, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
@@ -47,6 +51,9 @@ pub struct SolverCounters {
     pub symbolic_analyses: usize,
     /// Numeric LDLᵀ factorizations.
     pub numeric_factorizations: usize,
+    /// Factorizations that fell back to the pivoted LBLᵀ (a zero pivot or an inaccurate LDLᵀ
+    /// solution).
+    pub lblt_fallbacks: usize,
     /// Solves that fell back to LU.
     pub lu_fallbacks: usize,
     /// Symbolic LU analyses.
@@ -62,6 +69,25 @@ pub struct SolverTimes {
     pub numeric: f64,
     /// Last triangular solve.
     pub solve: f64,
+}
+
+/// The factorization that holds the current factor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Factor {
+    /// Unpivoted LDLᵀ (the default).
+    Ldlt,
+    /// Bunch–Kaufman LBLᵀ, pivoted within each supernode, on the same symbolic structure.
+    Lblt,
+    /// Sparse LU of the mirrored full matrix.
+    Lu,
+}
+
+/// Buffers of the pivoted LBLᵀ.
+struct Lblt {
+    subdiag: Vec<f64>,
+    forward: Vec<usize>,
+    inverse: Vec<usize>,
+    mem: MemBuffer,
 }
 
 /// The cached solver for one dof topology.
@@ -87,7 +113,11 @@ pub struct LinearSolver {
     /// lower-triangle value it mirrors (built on the first fallback).
     lu_full: Option<(SymbolicSparseColMat<usize>, Vec<usize>)>,
     lu: Option<Lu<usize, f64>>,
-    use_lu: bool,
+    /// The pivoted LBLᵀ's 2×2-pivot subdiagonal, its pivot permutation and its scratch (built on
+    /// the first fallback), sharing the LDLᵀ's symbolic structure and factor values.
+    lblt: Option<Lblt>,
+    /// Which factorization holds the current factor.
+    factor: Factor,
     /// Work counters (carried across topologies by the caller via [`LinearSolver::rebuild`]).
     pub counters: SolverCounters,
     /// Timings.
@@ -203,7 +233,8 @@ impl LinearSolver {
             lu_symbolic: None,
             lu_full: None,
             lu: None,
-            use_lu: false,
+            lblt: None,
+            factor: Factor::Ldlt,
             counters,
             times: SolverTimes {
                 symbolic: t0.elapsed().as_secs_f64(),
@@ -234,9 +265,9 @@ impl LinearSolver {
             MemStack::new(&mut self.factor_mem),
             Default::default(),
         );
-        self.use_lu = res.is_err();
-        if self.use_lu {
-            self.factorize_lu(values)?;
+        self.factor = Factor::Ldlt;
+        if res.is_err() {
+            self.factorize_lblt()?;
         }
         self.times.numeric = t0.elapsed().as_secs_f64();
         Ok(())
@@ -269,6 +300,40 @@ impl LinearSolver {
         (SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx), source)
     }
 
+    /// Bunch–Kaufman LBLᵀ of the gathered values (`permuted_values`), pivoting within each
+    /// supernode: the same symbolic structure and factor storage as the LDLᵀ, so no more memory
+    /// than it (LU needs about three times as much at 84 k dofs).
+    fn factorize_lblt(&mut self) -> Result<(), SolveError> {
+        let n = self.n();
+        if self.lblt.is_none() {
+            let req = self
+                .symbolic
+                .factorize_numeric_intranode_lblt_scratch::<f64>(Par::Seq, Default::default());
+            self.lblt = Some(Lblt {
+                subdiag: vec![0.0; n],
+                forward: vec![0; n],
+                inverse: vec![0; n],
+                mem: MemBuffer::try_new(req).map_err(|e| SolveError::Backend(format!("{e:?}")))?,
+            });
+        }
+        let b = self.lblt.as_mut().expect("set above");
+        let a = SparseColMatRef::new(self.permuted.as_ref(), &self.permuted_values);
+        self.symbolic.factorize_numeric_intranode_lblt::<f64>(
+            &mut self.l_values,
+            &mut b.subdiag,
+            &mut b.forward,
+            &mut b.inverse,
+            a,
+            Side::Lower,
+            Par::Seq,
+            MemStack::new(&mut b.mem),
+            Default::default(),
+        );
+        self.counters.lblt_fallbacks += 1;
+        self.factor = Factor::Lblt;
+        Ok(())
+    }
+
     fn factorize_lu(&mut self, values: &[f64]) -> Result<(), SolveError> {
         if self.lu_full.is_none() {
             self.lu_full = Some(self.mirror_pattern());
@@ -285,7 +350,7 @@ impl LinearSolver {
         let lu = Lu::try_new_with_symbolic(self.lu_symbolic.clone().expect("set above"), a)
             .map_err(|e| SolveError::Singular(format!("{e:?}")))?;
         self.lu = Some(lu);
-        self.use_lu = true;
+        self.factor = Factor::Lu;
         Ok(())
     }
 
@@ -295,7 +360,14 @@ impl LinearSolver {
         let b = x.to_vec();
         self.solve_raw(x);
         let mut ok = self.acceptable(values, &b, x);
-        if !self.use_lu && !ok {
+        // An inaccurate solution goes to the pivoted LBLᵀ, then to LU.
+        if !ok && self.factor == Factor::Ldlt {
+            self.factorize_lblt()?;
+            x.copy_from_slice(&b);
+            self.solve_raw(x);
+            ok = self.acceptable(values, &b, x);
+        }
+        if !ok && self.factor != Factor::Lu {
             self.factorize_lu(values)?;
             x.copy_from_slice(&b);
             self.solve_raw(x);
@@ -310,23 +382,31 @@ impl LinearSolver {
 
     fn solve_raw(&mut self, x: &mut [f64]) {
         let n = x.len();
-        if self.use_lu {
+        if self.factor == Factor::Lu {
             let mat = MatMut::from_column_major_slice_mut(x, n, 1);
             self.lu.as_ref().expect("LU factorized").solve_in_place(mat);
-        } else {
-            // In the AMD order, solved, and back (the permutation faer's ordered solve applies).
-            for (xp, &d) in self.permuted_rhs.iter_mut().zip(&self.order) {
-                *xp = x[d];
+            return;
+        }
+        // In the AMD order, solved, and back (the permutation faer's ordered solve applies).
+        for (xp, &d) in self.permuted_rhs.iter_mut().zip(&self.order) {
+            *xp = x[d];
+        }
+        let rhs = MatMut::from_column_major_slice_mut(&mut self.permuted_rhs, n, 1);
+        let stack = MemStack::new(&mut self.solve_mem);
+        match (self.factor, &self.lblt) {
+            (Factor::Lblt, Some(b)) => {
+                let perm = PermRef::new_checked(&b.forward, &b.inverse, n);
+                IntranodeLbltRef::new(&self.symbolic, &self.l_values, &b.subdiag, perm).solve_in_place_with_conj(
+                    Conj::No,
+                    rhs,
+                    Par::Seq,
+                    stack,
+                )
             }
-            LdltRef::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(
-                Conj::No,
-                MatMut::from_column_major_slice_mut(&mut self.permuted_rhs, n, 1),
-                Par::Seq,
-                MemStack::new(&mut self.solve_mem),
-            );
-            for (&xp, &d) in self.permuted_rhs.iter().zip(&self.order) {
-                x[d] = xp;
-            }
+            _ => LdltRef::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(Conj::No, rhs, Par::Seq, stack),
+        }
+        for (&xp, &d) in self.permuted_rhs.iter().zip(&self.order) {
+            x[d] = xp;
         }
     }
 
@@ -382,13 +462,10 @@ mod tests {
         assert_eq!(s.counters.numeric_factorizations, 2);
     }
 
-    /// Reference: faer's own AMD path (`SymmetricOrdering::Amd`, the matrix permuted inside each
-    /// numeric factorization and each solve). On the supernodal path the solver's pre-permuted
-    /// pattern must give the same factor and the same solution bit for bit: the pattern of
-    /// bilinear quadrilaterals on a 70 × 50 grid of nodes with two unknowns each (7 000 dofs),
-    /// with values that make it indefinite.
-    #[test]
-    fn pre_permuted_factor_is_faers_amd_factor_bit_for_bit() {
+    /// The lower triangle of a matrix on the pattern of bilinear quadrilaterals over a 70 × 50
+    /// grid of nodes with two unknowns each (7 000 dofs): diagonal `d0 + d1 (j mod 7)`, 0.5
+    /// between a node's two unknowns, about −1 between neighbours.
+    fn quad_grid_matrix(d0: f64, d1: f64) -> (SparsePattern, Vec<f64>) {
         let (nx, ny) = (70, 50);
         let n = 2 * nx * ny;
         let map = DofMap::new(n, &[]);
@@ -406,7 +483,7 @@ mod tests {
             for k in p.col_ptr[j]..p.col_ptr[j + 1] {
                 let i = p.row_idx[k];
                 vals[k] = if i == j {
-                    4.0 - 0.3 * ((j % 7) as f64)
+                    d0 + d1 * ((j % 7) as f64)
                 } else if i / 2 == j / 2 {
                     0.5
                 } else {
@@ -414,9 +491,21 @@ mod tests {
                 };
             }
         }
+        (p, vals)
+    }
+
+    /// Reference: faer's own AMD path (`SymmetricOrdering::Amd`, the matrix permuted inside each
+    /// numeric factorization and each solve). On the supernodal path the solver's pre-permuted
+    /// pattern must give the same factor and the same solution bit for bit: the pattern of
+    /// bilinear quadrilaterals on a 70 × 50 grid of nodes with two unknowns each (7 000 dofs),
+    /// with values that make it indefinite.
+    #[test]
+    fn pre_permuted_factor_is_faers_amd_factor_bit_for_bit() {
+        let (p, vals) = quad_grid_matrix(4.0, -0.3);
+        let n = p.n;
         let mut s = LinearSolver::new(&p, SolverCounters::default()).unwrap();
         s.factorize(&vals).unwrap();
-        assert!(!s.use_lu);
+        assert_eq!(s.factor, Factor::Ldlt);
         let b: Vec<f64> = (0..n).map(|i| ((i * 37) % 13) as f64 - 6.0).collect();
         let mut x = b.clone();
         s.solve(&vals, &mut x).unwrap();
@@ -462,6 +551,44 @@ mod tests {
             x.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()),
             "solutions differ"
         );
+    }
+
+    /// Reference: the residual ‖b − A x‖/‖b‖ of the returned solution, computed from the stored
+    /// lower triangle by [`crate::assembly::lower_symmetric_mul_add`] (independent of the
+    /// factorization), must be at rounding level (1e-12). The 7 000-dof quadrilateral pattern of
+    /// the test above, with the diagonal of the first eliminated dof set to zero: the unpivoted
+    /// LDLᵀ meets a zero pivot, the pivoted LBLᵀ (a 2×2 pivot with the node's other dof, in the
+    /// same supernode) solves it, without LU. A second factorization of regular values goes back
+    /// to LDLᵀ.
+    #[test]
+    fn zero_pivot_is_solved_by_the_pivoted_lblt_without_lu() {
+        let (p, mut vals) = quad_grid_matrix(8.0, 0.3);
+        let n = p.n;
+        let regular = vals.clone();
+        let mut s = LinearSolver::new(&p, SolverCounters::default()).unwrap();
+        let first = s.order[0];
+        vals[p.find(first, first).unwrap()] = 0.0;
+        s.factorize(&vals).unwrap();
+        assert_eq!(s.factor, Factor::Lblt);
+        let b: Vec<f64> = (0..n).map(|i| ((i * 37) % 13) as f64 - 6.0).collect();
+        let mut x = b.clone();
+        s.solve(&vals, &mut x).unwrap();
+        assert_eq!((s.counters.lblt_fallbacks, s.counters.lu_fallbacks), (1, 0));
+        let residual = |vals: &[f64], x: &[f64]| {
+            let mut ax = vec![0.0; n];
+            crate::assembly::lower_symmetric_mul_add(&p.col_ptr, &p.row_idx, vals, x, &mut ax);
+            let r: f64 = ax.iter().zip(&b).map(|(a, c)| (c - a) * (c - a)).sum::<f64>().sqrt();
+            r / b.iter().map(|c| c * c).sum::<f64>().sqrt()
+        };
+        let r = residual(&vals, &x);
+        assert!(r < 1e-12, "LBLt residual {r:e}");
+        s.factorize(&regular).unwrap();
+        assert_eq!(s.factor, Factor::Ldlt);
+        let mut x = b.clone();
+        s.solve(&regular, &mut x).unwrap();
+        let r = residual(&regular, &x);
+        assert!(r < 1e-12, "LDLt residual {r:e}");
+        assert_eq!(s.counters.lblt_fallbacks, 1);
     }
 
     /// Reference: A = [[0, 1, 0], [1, 0, 0], [0, 0, 2]] is regular but has no unpivoted LDLᵀ
