@@ -72,6 +72,17 @@ pub fn rebuild_pattern(
     sys.built_for = dofs.topology;
 }
 
+/// How the element kernels' parallel loops split their entities: bevy's default makes one batch
+/// per thread of the largest table and one of every smaller table (the cut elements, the
+/// interfaces over them), so one thread can be left with the costly ones. Sixteen batches per
+/// thread, of at least 32 entities, balance the two threads; every entity's result is the same
+/// whatever the batches.
+fn kernel_batches() -> bevy_ecs::batching::BatchingStrategy {
+    bevy_ecs::batching::BatchingStrategy::new()
+        .min_batch_size(32)
+        .batches_per_thread(16)
+}
+
 /// Evaluates every ply element at the current trial displacements (parallel over elements).
 ///
 /// An uncut element is one quadrilateral (8 dofs). A cut element (A-FEM) is two mathematical
@@ -96,52 +107,54 @@ pub fn assemble_plies(
     let t0 = std::time::Instant::now();
     let nodes = &mesh.mesh.nodes;
     let matrices = !skip.is_some_and(|s| s.0);
-    q.par_iter_mut().for_each(|(el, ed, mut ip, mut ls, mut en, cut)| {
-        let Ok((ply, params)) = plies.get(el.ply) else {
-            return;
-        };
-        let xy = el.nodes.map(|n| nodes[n]);
-        let ip = &mut *ip;
-        let ls = &mut *ls;
-        let mut k = [0.0; 64];
-        let mut f = [0.0; 8];
-        let split = cut.map(|c| c.split).unwrap_or(ip.points.len());
-        let ranges = [(0, split), (split, ip.points.len())];
-        let n_me = if cut.is_some() { 2 } else { 1 };
-        let n = 8 * n_me;
-        if matrices {
-            ls.k[..n * n].fill(0.0);
-        }
-        en.stored = 0.0;
-        en.dissipated = 0.0;
-        for (m, &(lo, hi)) in ranges.iter().take(n_me).enumerate() {
-            let mut u = [0.0; 8];
-            for (o, &d) in u.iter_mut().zip(&ed.0[8 * m..8 * m + 8]) {
-                *o = dofs.u[d];
+    q.par_iter_mut()
+        .batching_strategy(kernel_batches())
+        .for_each(|(el, ed, mut ip, mut ls, mut en, cut)| {
+            let Ok((ply, params)) = plies.get(el.ply) else {
+                return;
+            };
+            let xy = el.nodes.map(|n| nodes[n]);
+            let ip = &mut *ip;
+            let ls = &mut *ls;
+            let mut k = [0.0; 64];
+            let mut f = [0.0; 8];
+            let split = cut.map(|c| c.split).unwrap_or(ip.points.len());
+            let ranges = [(0, split), (split, ip.points.len())];
+            let n_me = if cut.is_some() { 2 } else { 1 };
+            let n = 8 * n_me;
+            if matrices {
+                ls.k[..n * n].fill(0.0);
             }
-            let e = quad4_ply(
-                &xy,
-                &u,
-                ply.thickness_mm,
-                &params.law,
-                &ip.points[lo..hi],
-                &ip.committed[lo..hi],
-                &mut ip.trial[lo..hi],
-                matrices.then_some(&mut k),
-                &mut f,
-            );
-            for a in 0..8 {
-                ls.f[8 * m + a] = f[a];
-                if matrices {
-                    for b in 0..8 {
-                        ls.k[(8 * m + a) * n + 8 * m + b] = k[a * 8 + b];
+            en.stored = 0.0;
+            en.dissipated = 0.0;
+            for (m, &(lo, hi)) in ranges.iter().take(n_me).enumerate() {
+                let mut u = [0.0; 8];
+                for (o, &d) in u.iter_mut().zip(&ed.0[8 * m..8 * m + 8]) {
+                    *o = dofs.u[d];
+                }
+                let e = quad4_ply(
+                    &xy,
+                    &u,
+                    ply.thickness_mm,
+                    &params.law,
+                    &ip.points[lo..hi],
+                    &ip.committed[lo..hi],
+                    &mut ip.trial[lo..hi],
+                    matrices.then_some(&mut k),
+                    &mut f,
+                );
+                for a in 0..8 {
+                    ls.f[8 * m + a] = f[a];
+                    if matrices {
+                        for b in 0..8 {
+                            ls.k[(8 * m + a) * n + 8 * m + b] = k[a * 8 + b];
+                        }
                     }
                 }
+                en.stored += e.stored;
+                en.dissipated += e.dissipated;
             }
-            en.stored += e.stored;
-            en.dissipated += e.dissipated;
-        }
-    });
+        });
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
@@ -162,35 +175,37 @@ pub fn assemble_segments(
 ) {
     let t0 = std::time::Instant::now();
     let matrices = !skip.is_some_and(|s| s.0);
-    q.par_iter_mut().for_each(|(seg, ed, mut sp, mut ls, mut en)| {
-        let Some(law) = laws.0.get(seg.ply_index).and_then(|l| l.as_ref()) else {
-            return;
-        };
-        let mut u = [0.0; 16];
-        for (o, &d) in u.iter_mut().zip(&ed.0) {
-            *o = dofs.u[d];
-        }
-        let sp = &mut *sp;
-        let ls = &mut *ls;
-        let LocalSystem { k, f } = ls;
-        let e = crack_segment(
-            &u,
-            seg.normal,
-            seg.tangent,
-            seg.thickness,
-            &sp.points,
-            law,
-            mode.cohesive(),
-            &sp.committed,
-            &mut sp.trial,
-            &mut sp.out,
-            matrices.then_some(k.as_mut_slice()),
-            f,
-        );
-        en.stored = e.stored;
-        en.dissipated = e.dissipated;
-        en.viscous = e.viscous;
-    });
+    q.par_iter_mut()
+        .batching_strategy(kernel_batches())
+        .for_each(|(seg, ed, mut sp, mut ls, mut en)| {
+            let Some(law) = laws.0.get(seg.ply_index).and_then(|l| l.as_ref()) else {
+                return;
+            };
+            let mut u = [0.0; 16];
+            for (o, &d) in u.iter_mut().zip(&ed.0) {
+                *o = dofs.u[d];
+            }
+            let sp = &mut *sp;
+            let ls = &mut *ls;
+            let LocalSystem { k, f } = ls;
+            let e = crack_segment(
+                &u,
+                seg.normal,
+                seg.tangent,
+                seg.thickness,
+                &sp.points,
+                law,
+                mode.cohesive(),
+                &sp.committed,
+                &mut sp.trial,
+                &mut sp.out,
+                matrices.then_some(k.as_mut_slice()),
+                f,
+            );
+            en.stored = e.stored;
+            en.dissipated = e.dissipated;
+            en.viscous = e.viscous;
+        });
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
@@ -213,37 +228,39 @@ pub fn assemble_interfaces(
     let t0 = std::time::Instant::now();
     let nodes = &mesh.mesh.nodes;
     let matrices = !skip.is_some_and(|s| s.0);
-    q.par_iter_mut().for_each(|(ie, ed, mut ip, mut ls, mut en)| {
-        let xy = ie.nodes.map(|n| nodes[n]);
-        let law = match &models.0[ie.index] {
-            InterfaceModel::Elastic { kx, ky } => InterfaceLaw::Elastic { kx: *kx, ky: *ky },
-            InterfaceModel::Cohesive(l) => InterfaceLaw::Cohesive(l),
-        };
-        let ip = &mut *ip;
-        let ls = &mut *ls;
-        let n = ed.0.len();
-        let mut u = [0.0; 32];
-        for (o, &d) in u.iter_mut().zip(&ed.0) {
-            *o = dofs.u[d];
-        }
-        let LocalSystem { k, f } = ls;
-        let e = interface_kernel(
-            &xy,
-            &u[..n],
-            ip.lower_len,
-            &ip.points,
-            law,
-            mode.cohesive(),
-            &ip.committed,
-            &mut ip.trial,
-            &mut ip.out,
-            matrices.then_some(k.as_mut_slice()),
-            f,
-        );
-        en.stored = e.stored;
-        en.dissipated = e.dissipated;
-        en.viscous = e.viscous;
-    });
+    q.par_iter_mut()
+        .batching_strategy(kernel_batches())
+        .for_each(|(ie, ed, mut ip, mut ls, mut en)| {
+            let xy = ie.nodes.map(|n| nodes[n]);
+            let law = match &models.0[ie.index] {
+                InterfaceModel::Elastic { kx, ky } => InterfaceLaw::Elastic { kx: *kx, ky: *ky },
+                InterfaceModel::Cohesive(l) => InterfaceLaw::Cohesive(l),
+            };
+            let ip = &mut *ip;
+            let ls = &mut *ls;
+            let n = ed.0.len();
+            let mut u = [0.0; 32];
+            for (o, &d) in u.iter_mut().zip(&ed.0) {
+                *o = dofs.u[d];
+            }
+            let LocalSystem { k, f } = ls;
+            let e = interface_kernel(
+                &xy,
+                &u[..n],
+                ip.lower_len,
+                &ip.points,
+                law,
+                mode.cohesive(),
+                &ip.committed,
+                &mut ip.trial,
+                &mut ip.out,
+                matrices.then_some(k.as_mut_slice()),
+                f,
+            );
+            en.stored = e.stored;
+            en.dissipated = e.dissipated;
+            en.viscous = e.viscous;
+        });
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
