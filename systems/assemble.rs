@@ -264,6 +264,20 @@ pub fn assemble_interfaces(
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
+/// Splits `out` into one contiguous range per thread of the compute pool and runs
+/// `fill(start, range)` on each, in parallel. A scatter that adds into its range in the stable
+/// element order then sums every entry in the same order for any thread count.
+fn for_each_thread_range(out: &mut [f64], fill: impl Fn(usize, &mut [f64]) + Sync) {
+    let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+    let chunk = out.len().div_ceil(pool.thread_num().max(1)).max(1);
+    let fill = &fill;
+    pool.scope(|scope| {
+        for (c, range) in out.chunks_mut(chunk).enumerate() {
+            scope.spawn(async move { fill(c * chunk, range) });
+        }
+    });
+}
+
 /// Scatters all local forces into the global internal force in the stable [`AssemblyOrder`],
 /// in parallel over ranges of the force vector like [`scatter_tangent`] (and, for the tangent predictor, the prescribed-increment term, which needs
 /// the element matrices of this evaluation). The element matrices stay in the entities'
@@ -295,17 +309,10 @@ pub fn scatter_residual(
     // One contiguous range of the force vector per thread; each thread adds, in the stable
     // order, the element forces on its dofs: every entry summed in the same order for any
     // thread count.
-    let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
-    let chunk = sys.force.len().div_ceil(pool.thread_num().max(1)).max(1);
     let shared = &items;
-    pool.scope(|scope| {
-        for (c, force) in sys.force.chunks_mut(chunk).enumerate() {
-            scope.spawn(async move {
-                let lo = c * chunk;
-                for &(d, l) in shared {
-                    crate::assembly::scatter_vector_range(d, &l.f, lo, force);
-                }
-            });
+    for_each_thread_range(&mut sys.force, |lo, force| {
+        for &(d, l) in shared {
+            crate::assembly::scatter_vector_range(d, &l.f, lo, force);
         }
     });
     if predictor {
@@ -368,17 +375,10 @@ pub fn scatter_tangent(
             crate::assembly::scatter_border(&dofs.map, d, k, &sys.u_hat, &mut sys.border_rhs, &mut sys.border_kuu);
         }
     }
-    let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
-    let chunk = sys.values.len().div_ceil(pool.thread_num().max(1)).max(1);
     let items = &items;
-    pool.scope(|scope| {
-        for (c, values) in sys.values.chunks_mut(chunk).enumerate() {
-            scope.spawn(async move {
-                let lo = (c * chunk) as u32;
-                for &(_, slots, k) in items {
-                    crate::assembly::scatter_matrix_range(slots, k, lo, values);
-                }
-            });
+    for_each_thread_range(&mut sys.values, |lo, values| {
+        for &(_, slots, k) in items {
+            crate::assembly::scatter_matrix_range(slots, k, lo as u32, values);
         }
     });
     sys.tangent = TangentState::Assembled { border };
