@@ -172,6 +172,14 @@ impl RambergOsgood {
     /// With α = 0 every step is elastic: τ = G (γ − γp_n), tangent G.
     /// Parameters are assumed valid (see [`RambergOsgood::check`]).
     pub fn return_map(&self, committed: &ShearState, gamma: f64) -> ShearResponse {
+        self.return_map_with(committed, gamma, true)
+    }
+
+    /// [`RambergOsgood::return_map`]; `skip_start_power` false always evaluates τy(rhs) for the
+    /// Newton start (the unit test checks that skipping it where it cannot matter gives the
+    /// same bits).
+    #[inline]
+    fn return_map_with(&self, committed: &ShearState, gamma: f64, skip_start_power: bool) -> ShearResponse {
         let g = self.g12;
         let kappa_n = committed.accumulated;
         let tau_tr = g * (gamma - committed.plastic_strain);
@@ -179,7 +187,8 @@ impl RambergOsgood {
 
         // Elastic test (NaN trial stresses fall through as "elastic" and
         // propagate NaN without iterating).
-        let f_tr = self.plastic_at(s_tr) - kappa_n;
+        let plastic_tr = self.plastic_at(s_tr);
+        let f_tr = plastic_tr - kappa_n;
         if f_tr.is_nan() || f_tr <= 0.0 {
             return ShearResponse {
                 stress: tau_tr,
@@ -206,7 +215,15 @@ impl RambergOsgood {
         // only guards against rounding).
         let mut lo = 0.0_f64;
         let mut hi = s_tr;
-        let mut s = self.yield_stress(rhs).min(s_tr);
+        // τy(rhs) ≥ |τtr| exactly when a (|τtr|/τ0)^n ≤ rhs, i.e. f_tr ≤ |τtr|/G: the start is
+        // then |τtr| and its power is not needed (97 % of the plastic calls in the DNT). The
+        // margin of 1e-12, far above the few ulps of either power, keeps the comparison the one
+        // the computed τy(rhs) would make, so the iterates are the same bits.
+        let mut s = if skip_start_power && plastic_tr <= (1.0 - 1e-12) * rhs {
+            s_tr
+        } else {
+            self.yield_stress(rhs).min(s_tr)
+        };
         if !(s > lo && s <= hi) {
             s = hi;
         }
@@ -529,6 +546,63 @@ mod tests {
             }
         }
         assert_eq!(checked, 56);
+    }
+
+    /// Reference: the return map that always evaluates τy(rhs) for its Newton start. Skipping
+    /// that power where τy(rhs) ≥ |τtr| must give the same bits (stress, tangent, state) — over
+    /// committed states from virgin to strongly hardened, strain steps from tiny (the DNT's
+    /// near-elastic points) to large, both signs, and steps placed around the switch
+    /// a (|τtr|/τ0)^n = rhs (where the start changes from |τtr| to τy(rhs)).
+    #[test]
+    fn skipping_the_start_power_keeps_the_bits() {
+        let mut checked = 0;
+        for m in [M, RambergOsgood { n: 3.0, ..M }] {
+            let a = m.alpha * m.tau0 / m.g12;
+            for kappa in [0.0, 1e-9, 1e-6, 1e-4, 3e-3, 2e-2] {
+                let committed = ShearState {
+                    plastic_strain: 0.3 * kappa,
+                    accumulated: kappa,
+                };
+                let base = committed.plastic_strain + m.yield_stress(kappa) / m.g12;
+                let mut steps: Vec<f64> = (0..60).map(|i| 1e-9 * 1.4_f64.powi(i)).collect();
+                // |τtr| where a (|τtr|/τ0)^n = κ + |τtr|/G, by bisection, and steps around it.
+                let f = |s: f64| a * (s / m.tau0).powf(m.n) - kappa - s / m.g12;
+                let (mut lo, mut hi) = (m.yield_stress(kappa).max(1e-9), 1e4);
+                for _ in 0..200 {
+                    let mid = 0.5 * (lo + hi);
+                    if f(mid) > 0.0 {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                for k in -20..=20 {
+                    let s_switch = lo * (1.0 + k as f64 * 1e-14);
+                    steps.push(s_switch / m.g12 + committed.plastic_strain - base);
+                }
+                for dg in steps {
+                    for sign in [1.0, -1.0] {
+                        let gamma = if sign > 0.0 {
+                            base + dg
+                        } else {
+                            2.0 * committed.plastic_strain - base - dg
+                        };
+                        let fast = m.return_map_with(&committed, gamma, true);
+                        let full = m.return_map_with(&committed, gamma, false);
+                        assert_eq!(
+                            fast.stress.to_bits(),
+                            full.stress.to_bits(),
+                            "n {} κ {kappa} dγ {dg}",
+                            m.n
+                        );
+                        assert_eq!(fast.tangent.to_bits(), full.tangent.to_bits());
+                        assert_eq!(fast.state, full.state);
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(checked, 2 * 6 * 101 * 2);
     }
 
     #[test]
