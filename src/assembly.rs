@@ -158,6 +158,88 @@ pub fn lower_symmetric_mul_add(col_ptr: &[usize], row_idx: &[usize], values: &[f
     }
 }
 
+/// Splits `0..n` into `parts` contiguous ranges that balance a parallel scatter: returns the
+/// `parts + 1` boundaries. Item `i` reads `weight_i` entries and touches the indices
+/// `span_i[0] ..= span_i[1]` (an empty span, `span[0] > span[1]`, touches none); a thread scans
+/// every item whose span meets its range, so the cost of `[a, b)` is
+///
+/// ```text
+/// C(a, b) = W − Σ_{span[1] < a} w − Σ_{span[0] ≥ b} w,
+/// ```
+///
+/// W the total weight (prefix sums over the items sorted by each end: O(log m) per range). The
+/// largest per-range cost M is minimised by bisection on M with greedy ranges (each extended as
+/// far as C ≤ M allows). Any contiguous split sums every entry in the same order, so the choice
+/// changes the time of a scatter, never its result.
+pub fn balanced_ranges(spans: &[[u32; 2]], weights: &[u32], n: usize, parts: usize) -> Vec<usize> {
+    let parts = parts.max(1);
+    let mut lo_end: Vec<(u32, u64)> = Vec::with_capacity(spans.len());
+    let mut hi_end: Vec<(u32, u64)> = Vec::with_capacity(spans.len());
+    for (sp, &w) in spans.iter().zip(weights) {
+        if sp[0] <= sp[1] {
+            lo_end.push((sp[0], w as u64));
+            hi_end.push((sp[1], w as u64));
+        }
+    }
+    lo_end.sort_unstable();
+    hi_end.sort_unstable();
+    let prefix = |v: &[(u32, u64)]| {
+        let mut p = Vec::with_capacity(v.len() + 1);
+        p.push(0u64);
+        for e in v {
+            p.push(p.last().copied().unwrap_or(0) + e.1);
+        }
+        p
+    };
+    let (p_lo, p_hi) = (prefix(&lo_end), prefix(&hi_end));
+    let total = p_lo[lo_end.len()];
+    // Weight of the items ending before a / starting at or after b.
+    let before = |a: usize| p_hi[hi_end.partition_point(|e| (e.0 as usize) < a)];
+    let after = |b: usize| total - p_lo[lo_end.partition_point(|e| (e.0 as usize) < b)];
+    let cost = |a: usize, b: usize| total - before(a) - after(b);
+    // Greedy boundaries for a bound M; None if `parts` ranges cannot cover 0..n.
+    let greedy = |m: u64| -> Option<Vec<usize>> {
+        let mut bounds = vec![0usize];
+        let mut a = 0usize;
+        for _ in 0..parts {
+            if a >= n {
+                break;
+            }
+            // Largest b in (a, n] with C(a, b) ≤ m (C grows with b); at least one index.
+            let (mut l, mut h) = (a + 1, n);
+            if cost(a, l) > m {
+                return None;
+            }
+            while l < h {
+                let mid = l + (h - l).div_ceil(2);
+                if cost(a, mid) <= m {
+                    l = mid;
+                } else {
+                    h = mid - 1;
+                }
+            }
+            bounds.push(l);
+            a = l;
+        }
+        (a >= n).then_some(bounds)
+    };
+    let (mut lo, mut hi) = (0u64, total.max(1));
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if greedy(mid).is_some() {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    let mut bounds = greedy(lo).unwrap_or_else(|| vec![0, n]);
+    // Fewer ranges than parts when fewer suffice: pad with empty ranges at the end.
+    while bounds.len() < parts + 1 {
+        bounds.push(n);
+    }
+    bounds
+}
+
 /// Scatters one element's matrix into one range of the value array: `values[slot − lo] += k` for
 /// every slot in `lo .. lo + values.len()` (one thread's share of a parallel scatter; local entries
 /// in the upper triangle or on a prescribed dof have the slot [`NONE`] and are skipped).
@@ -233,6 +315,48 @@ mod tests {
     //! Reference: the assembled pattern must contain exactly the union of element couplings
     //! (checked entry by entry on a two-element chain) and slots must address them.
     use super::*;
+
+    /// Reference: brute force over every pair of boundaries (the cost of a range counted item by
+    /// item): two balanced ranges reach the smallest possible largest cost, and every split
+    /// covers 0..n contiguously.
+    #[test]
+    fn balanced_ranges_minimise_the_largest_scan() {
+        // Ply-blocked dofs: "ply" items local to either half, "interface" items spanning both.
+        let mut spans = Vec::new();
+        let mut weights = Vec::new();
+        // The lower half holds more values (the interfaces' coupling entries sit in its
+        // columns), so the equal split falls inside it and its upper range scans every interface.
+        for i in 0..40u32 {
+            spans.push([2 * i, 2 * i + 2]);
+            weights.push(4);
+            spans.push([82 + i, 84 + i]);
+            weights.push(4);
+            spans.push([2 * i, 84 + i]);
+            weights.push(16);
+        }
+        spans.push([7, 3]); // no stored entry
+        weights.push(100);
+        let n = 124usize;
+        let cost = |a: usize, b: usize| -> u64 {
+            spans
+                .iter()
+                .zip(&weights)
+                .filter(|(s, _)| s[0] <= s[1] && (s[1] as usize) >= a && (s[0] as usize) < b)
+                .map(|(_, &w)| w as u64)
+                .sum()
+        };
+        let best = (1..n).map(|c| cost(0, c).max(cost(c, n))).min().unwrap();
+        let b = balanced_ranges(&spans, &weights, n, 2);
+        assert_eq!((b.len(), b[0], b[2]), (3, 0, n));
+        assert_eq!(cost(0, b[1]).max(cost(b[1], n)), best);
+        // The equal split is worse here (the interfaces all meet the upper half).
+        assert!(cost(0, n / 2).max(cost(n / 2, n)) > best);
+        for parts in [1, 3, 5, 200] {
+            let b = balanced_ranges(&spans, &weights, n, parts);
+            assert_eq!(b.len(), parts + 1);
+            assert!(b.windows(2).all(|w| w[0] <= w[1]) && b[0] == 0 && b[parts] == n);
+        }
+    }
 
     /// Reference: the border terms equal the explicit products of the element matrix,
     /// `−K_fp û` and `ûᵀ K_pp û`, on a 4-dof element with two prescribed dofs.

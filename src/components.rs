@@ -54,7 +54,28 @@ pub struct ElementDofs(pub Vec<usize>);
 /// Value slots of the local matrix entries in the global CSC pattern (see
 /// [`crate::assembly::SparsePattern::slots`]); rebuilt when the dof topology changes.
 #[derive(Component, Clone, Debug, Default)]
-pub struct ScatterSlots(pub Vec<u32>);
+pub struct ScatterSlots {
+    /// One slot per local entry (row-major), [`crate::assembly::NONE`] for an entry not stored.
+    pub slots: Vec<u32>,
+    /// Smallest and largest stored slot (`[u32::MAX, 0]` when none is stored): a parallel
+    /// scatter skips the element in a thread whose value range this span misses.
+    pub span: [u32; 2],
+    /// Smallest and largest dof of the element's [`ElementDofs`] when the slots were built
+    /// (`[u32::MAX, 0]` for none): the same for the force scatter.
+    pub dof_span: [u32; 2],
+}
+
+impl ScatterSlots {
+    /// Sets the spans of the slots and of the element's dofs `dofs`.
+    pub fn set_spans(&mut self, dofs: &[usize]) {
+        let stored = self.slots.iter().copied().filter(|&s| s != crate::assembly::NONE);
+        self.span = [stored.clone().min().unwrap_or(u32::MAX), stored.max().unwrap_or(0)];
+        self.dof_span = [
+            dofs.iter().min().map_or(u32::MAX, |&d| d as u32),
+            dofs.iter().max().map_or(0, |&d| d as u32),
+        ];
+    }
+}
 
 /// Local tangent (row-major) and internal force of the last evaluation, written by the kernels.
 #[derive(Component, Clone, Debug, Default)]

@@ -120,6 +120,13 @@ pub struct GlobalSystem {
     pub border_kuu: f64,
     /// û over all dofs (the prescribed factors, 0 on free dofs), scratch of the border scatter.
     pub u_hat: Vec<f64>,
+    /// Boundaries of the per-thread ranges of `values` for the parallel tangent scatter
+    /// ([`crate::assembly::balanced_ranges`] over the elements' slot spans; rebuilt with the
+    /// pattern).
+    pub tangent_ranges: Vec<usize>,
+    /// Boundaries of the per-thread ranges of `force` for the parallel residual scatter (over
+    /// the elements' dof spans).
+    pub force_ranges: Vec<usize>,
     /// Topology the pattern/slots were built for (`u64::MAX` = never).
     pub built_for: u64,
     /// The solver (symbolic analysis of `pattern`).

@@ -39,7 +39,8 @@ pub fn rebuild_pattern(
     let pattern = SparsePattern::build(&dofs.map, q.iter().map(|(_, d, ..)| d.0.as_slice()));
     let mut keyed: Vec<((u8, usize, usize), Entity)> = Vec::with_capacity(order.entities.len() + 64);
     for (e, d, mut s, pe, ie, seg) in q.iter_mut() {
-        pattern.slots(&dofs.map, &d.0, &mut s.0);
+        pattern.slots(&dofs.map, &d.0, &mut s.slots);
+        s.set_spans(&d.0);
         let key = match (pe, ie, seg) {
             (Some(p), ..) => (0, p.ply_index, p.quad),
             (_, Some(i), _) => (1, i.index, i.quad),
@@ -55,6 +56,20 @@ pub fn rebuild_pattern(
     keyed.sort_unstable_by_key(|k| (k.0, k.1.to_bits()));
     order.entities = keyed.into_iter().map(|k| k.1).collect();
     let sys = &mut *sys;
+    // Per-thread ranges of the two scatters, balanced on what each thread scans.
+    let threads = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default)
+        .thread_num()
+        .max(1);
+    let (mut slot_spans, mut slot_weights) = (Vec::new(), Vec::new());
+    let (mut dof_spans, mut dof_weights) = (Vec::new(), Vec::new());
+    for (_, d, s, ..) in q.iter() {
+        slot_spans.push(s.span);
+        slot_weights.push(s.slots.len() as u32);
+        dof_spans.push(s.dof_span);
+        dof_weights.push(d.0.len() as u32);
+    }
+    sys.tangent_ranges = crate::assembly::balanced_ranges(&slot_spans, &slot_weights, pattern.nnz(), threads);
+    sys.force_ranges = crate::assembly::balanced_ranges(&dof_spans, &dof_weights, dofs.map.n_dofs, threads);
     sys.values = vec![0.0; pattern.nnz()];
     sys.force = vec![0.0; dofs.map.n_dofs];
     sys.predictor_rhs = vec![0.0; dofs.map.n_free];
@@ -264,16 +279,33 @@ pub fn assemble_interfaces(
     timers.elements += t0.elapsed().as_secs_f64();
 }
 
-/// Splits `out` into one contiguous range per thread of the compute pool and runs
-/// `fill(start, range)` on each, in parallel. A scatter that adds into its range in the stable
-/// element order then sums every entry in the same order for any thread count.
-fn for_each_thread_range(out: &mut [f64], fill: impl Fn(usize, &mut [f64]) + Sync) {
+/// Splits `out` into the contiguous ranges with boundaries `bounds` (one per thread of the
+/// compute pool, [`crate::assembly::balanced_ranges`]; equal ranges if `bounds` does not cover
+/// `out`) and runs `fill(start, range)` on each, in parallel. A scatter that adds into its range
+/// in the stable element order then sums every entry in the same order for any split and any
+/// thread count.
+fn for_each_thread_range(out: &mut [f64], bounds: &[usize], fill: impl Fn(usize, &mut [f64]) + Sync) {
     let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
-    let chunk = out.len().div_ceil(pool.thread_num().max(1)).max(1);
+    let n = out.len();
+    let equal: Vec<usize>;
+    let bounds = if bounds.first() == Some(&0) && bounds.last() == Some(&n) && bounds.len() >= 2 {
+        bounds
+    } else {
+        let parts = pool.thread_num().max(1);
+        let chunk = n.div_ceil(parts).max(1);
+        equal = (0..=parts).map(|c| (c * chunk).min(n)).collect();
+        &equal
+    };
     let fill = &fill;
     pool.scope(|scope| {
-        for (c, range) in out.chunks_mut(chunk).enumerate() {
-            scope.spawn(async move { fill(c * chunk, range) });
+        let mut rest = out;
+        for w in bounds.windows(2) {
+            let (range, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
+            rest = tail;
+            let start = w[0];
+            if !range.is_empty() {
+                scope.spawn(async move { fill(start, range) });
+            }
         }
     });
 }
@@ -288,7 +320,7 @@ pub fn scatter_residual(
     mut sys: ResMut<GlobalSystem>,
     mut timers: ResMut<StageTimers>,
     order: Res<AssemblyOrder>,
-    q: Query<(&ElementDofs, &LocalSystem)>,
+    q: Query<(&ElementDofs, &ScatterSlots, &LocalSystem)>,
     skip: Option<Res<SkipElementMatrices>>,
 ) {
     let t0 = std::time::Instant::now();
@@ -300,23 +332,31 @@ pub fn scatter_residual(
     if predictor {
         sys.predictor_rhs.fill(0.0);
     }
-    let items: Vec<(&[usize], &LocalSystem)> = order
+    let items: Vec<(&[usize], [u32; 2], &LocalSystem)> = order
         .entities
         .iter()
         .filter_map(|&e| q.get(e).ok())
-        .map(|(d, l)| (d.0.as_slice(), l))
+        .map(|(d, s, l)| (d.0.as_slice(), s.dof_span, l))
         .collect();
+    // The dof spans hold for the topology the slots were built for; after a change (before the
+    // next pattern rebuild) no element is skipped.
+    let spans_valid = sys.built_for == dofs.topology;
     // One contiguous range of the force vector per thread; each thread adds, in the stable
     // order, the element forces on its dofs: every entry summed in the same order for any
     // thread count.
     let shared = &items;
-    for_each_thread_range(&mut sys.force, |lo, force| {
-        for &(d, l) in shared {
+    let ranges: &[usize] = if spans_valid { &sys.force_ranges } else { &[] };
+    for_each_thread_range(&mut sys.force, ranges, |lo, force| {
+        let (lo32, hi32) = (lo as u32, (lo + force.len()) as u32);
+        for &(d, span, l) in shared {
+            if spans_valid && (span[1] < lo32 || span[0] >= hi32) {
+                continue;
+            }
             crate::assembly::scatter_vector_range(d, &l.f, lo, force);
         }
     });
     if predictor {
-        for &(d, l) in &items {
+        for &(d, _, l) in &items {
             crate::assembly::scatter_predictor(&dofs.map, d, &l.k, &dofs.du_prescribed, &mut sys.predictor_rhs);
         }
     }
@@ -364,11 +404,11 @@ pub fn scatter_tangent(
             sys.u_hat[d] = f;
         }
     }
-    let items: Vec<(&[usize], &[u32], &[f64])> = order
+    let items: Vec<(&[usize], &ScatterSlots, &[f64])> = order
         .entities
         .iter()
         .filter_map(|&e| q.get(e).ok())
-        .map(|(d, s, l)| (d.0.as_slice(), s.0.as_slice(), l.k.as_slice()))
+        .map(|(d, s, l)| (d.0.as_slice(), s, l.k.as_slice()))
         .collect();
     if border {
         for &(d, _, k) in &items {
@@ -376,9 +416,15 @@ pub fn scatter_tangent(
         }
     }
     let items = &items;
-    for_each_thread_range(&mut sys.values, |lo, values| {
-        for &(_, slots, k) in items {
-            crate::assembly::scatter_matrix_range(slots, k, lo as u32, values);
+    for_each_thread_range(&mut sys.values, &sys.tangent_ranges, |lo, values| {
+        let (lo, hi) = (lo as u32, (lo + values.len()) as u32);
+        for &(_, s, k) in items {
+            // An element whose slots all lie outside this range adds nothing here: skipped
+            // without reading its matrix (most elements lie in one thread's range).
+            if s.span[1] < lo || s.span[0] >= hi {
+                continue;
+            }
+            crate::assembly::scatter_matrix_range(&s.slots, k, lo, values);
         }
     });
     sys.tangent = TangentState::Assembled { border };
