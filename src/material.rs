@@ -132,7 +132,7 @@ impl PlyLaw {
         let (tau, dtau, shear_state, dissipated) = match &self.shear {
             Some(ro) => {
                 let r = ro.return_map(&committed.shear, el[2]);
-                (r.stress, r.tangent, r.state, ro.dissipation(r.state.accumulated))
+                (r.stress, r.tangent, r.state, ro.dissipation_of(&r.state))
             }
             None => (self.g12 * el[2], self.g12, committed.shear, 0.0),
         };

@@ -128,6 +128,26 @@ impl RambergOsgood {
         self.n / (self.n + 1.0) * self.yield_stress(kappa) * kappa
     }
 
+    /// [`RambergOsgood::dissipation`] of a state from its kept yield stress
+    /// ([`ShearState::yield_stress`]): the same number, without a power.
+    pub fn dissipation_of(&self, state: &ShearState) -> f64 {
+        let kappa = state.accumulated;
+        if kappa.is_nan() || kappa <= 0.0 {
+            return 0.0;
+        }
+        self.n / (self.n + 1.0) * state.yield_stress * kappa
+    }
+
+    /// The state with plastic strain γp and accumulated plastic strain κ, its yield stress τy(κ)
+    /// computed ([`ShearState::yield_stress`]).
+    pub fn state(&self, plastic_strain: f64, accumulated: f64) -> ShearState {
+        ShearState {
+            plastic_strain,
+            accumulated,
+            yield_stress: self.yield_stress(accumulated),
+        }
+    }
+
     /// Stored (recoverable) elastic shear energy density ½ τ²/G (MPa).
     pub fn stored_energy(&self, tau: f64) -> f64 {
         0.5 * tau * tau / self.g12
@@ -175,26 +195,40 @@ impl RambergOsgood {
         self.return_map_with(committed, gamma, true)
     }
 
-    /// [`RambergOsgood::return_map`]; `skip_start_power` false always evaluates τy(rhs) for the
-    /// Newton start (the unit test checks that skipping it where it cannot matter gives the
-    /// same bits).
+    /// [`RambergOsgood::return_map`]; `fast` false evaluates every power of the plain algorithm:
+    /// the elastic test's a (|τtr|/τ0)^n and τy(rhs) for the Newton start. `fast` decides both
+    /// comparisons without them where the committed yield stress settles them with a margin
+    /// (the unit test checks the same bits either way).
     #[inline]
-    fn return_map_with(&self, committed: &ShearState, gamma: f64, skip_start_power: bool) -> ShearResponse {
+    fn return_map_with(&self, committed: &ShearState, gamma: f64, fast: bool) -> ShearResponse {
         let g = self.g12;
         let kappa_n = committed.accumulated;
         let tau_tr = g * (gamma - committed.plastic_strain);
         let s_tr = tau_tr.abs();
+        let elastic = ShearResponse {
+            stress: tau_tr,
+            tangent: g,
+            state: *committed,
+        };
 
-        // Elastic test (NaN trial stresses fall through as "elastic" and
-        // propagate NaN without iterating).
-        let plastic_tr = self.plastic_at(s_tr);
-        let f_tr = plastic_tr - kappa_n;
-        if f_tr.is_nan() || f_tr <= 0.0 {
-            return ShearResponse {
-                stress: tau_tr,
-                tangent: g,
-                state: *committed,
-            };
+        // Elastic test: a (|τtr|/τ0)^n ≤ κ_n. The committed yield stress y = τy(κ_n) (computed
+        // by the same power formula, so a (y/τ0)^n = κ_n to a few ulps) settles it without a
+        // power when r = |τtr|/y is off 1 by more than 1e-11 (r^n ≤ r for r ≤ 1 and ≥ r for
+        // r ≥ 1, n ≥ 1). `plastic_tr` is a (|τtr|/τ0)^n when it was computed.
+        let y = committed.yield_stress;
+        let decided = fast && y > 0.0 && kappa_n > 0.0;
+        let mut plastic_tr = None;
+        if decided && s_tr <= y * (1.0 - 1e-11) {
+            return elastic;
+        }
+        if !(decided && s_tr >= y * (1.0 + 1e-11)) {
+            // NaN trial stresses fall through as "elastic" and propagate NaN without iterating.
+            let p = self.plastic_at(s_tr);
+            let f_tr = p - kappa_n;
+            if f_tr.is_nan() || f_tr <= 0.0 {
+                return elastic;
+            }
+            plastic_tr = Some(p);
         }
 
         let a = self.plastic_coefficient();
@@ -218,8 +252,19 @@ impl RambergOsgood {
         // τy(rhs) ≥ |τtr| exactly when a (|τtr|/τ0)^n ≤ rhs, i.e. f_tr ≤ |τtr|/G: the start is
         // then |τtr| and its power is not needed (97 % of the plastic calls in the DNT). The
         // margin of 1e-12, far above the few ulps of either power, keeps the comparison the one
-        // the computed τy(rhs) would make, so the iterates are the same bits.
-        let mut s = if skip_start_power && plastic_tr <= (1.0 - 1e-12) * rhs {
+        // the computed τy(rhs) would make, so the iterates are the same bits. Without
+        // a (|τtr|/τ0)^n, its bound κ_n r^⌈n⌉ (r = |τtr|/y ≥ 1) decides when it is far enough
+        // below rhs; else the power is computed.
+        let start_skipped = fast
+            && match plastic_tr {
+                Some(p) => p <= (1.0 - 1e-12) * rhs,
+                None => {
+                    let r = s_tr / y;
+                    kappa_n * r.powi(n.ceil() as i32) * (1.0 + 1e-10) <= (1.0 - 1e-12) * rhs
+                        || self.plastic_at(s_tr) <= (1.0 - 1e-12) * rhs
+                }
+            };
+        let mut s = if start_skipped {
             s_tr
         } else {
             self.yield_stress(rhs).min(s_tr)
@@ -259,10 +304,7 @@ impl RambergOsgood {
         ShearResponse {
             stress: sign * s,
             tangent: 1.0 / dh_last,
-            state: ShearState {
-                plastic_strain: committed.plastic_strain + sign * d_kappa,
-                accumulated: kappa_n + d_kappa,
-            },
+            state: self.state(committed.plastic_strain + sign * d_kappa, kappa_n + d_kappa),
         }
     }
 }
@@ -301,6 +343,11 @@ pub struct ShearState {
     pub plastic_strain: f64,
     /// Accumulated plastic shear strain κ = ∫|dγp| ≥ 0 (hardening variable).
     pub accumulated: f64,
+    /// Yield stress τy(κ) (MPa), [`RambergOsgood::yield_stress`] of `accumulated`, kept with the
+    /// state by the return map so that its elastic test and the dissipation need no power. A
+    /// state made by hand must set it so ([`RambergOsgood::state`]); 0 with κ > 0 makes the return
+    /// map compute the power instead.
+    pub yield_stress: f64,
 }
 
 /// Result of a return mapping: stress, consistent tangent and updated state.
@@ -507,10 +554,7 @@ mod tests {
         for m in models {
             let a = m.alpha * m.tau0 / m.g12;
             for kappa in [0.0, 1e-6, 1e-4, 3e-3] {
-                let committed = ShearState {
-                    plastic_strain: kappa,
-                    accumulated: kappa,
-                };
+                let committed = m.state(kappa, kappa);
                 for dg in [1e-5, 1e-4, 1e-3, 3e-3, 1e-2, 5e-2, 0.2] {
                     let gamma = kappa + m.yield_stress(kappa) / m.g12 + dg;
                     let r = m.return_map(&committed, gamma);
@@ -548,26 +592,42 @@ mod tests {
         assert_eq!(checked, 56);
     }
 
-    /// Reference: the return map that always evaluates τy(rhs) for its Newton start. Skipping
-    /// that power where τy(rhs) ≥ |τtr| must give the same bits (stress, tangent, state) — over
-    /// committed states from virgin to strongly hardened, strain steps from tiny (the DNT's
-    /// near-elastic points) to large, both signs, and steps placed around the switch
-    /// a (|τtr|/τ0)^n = rhs (where the start changes from |τtr| to τy(rhs)).
+    /// Reference: the plain return map, which computes the elastic test's power and τy(rhs) for
+    /// its Newton start every time. The fast one, which settles both comparisons from the kept
+    /// yield stress where a margin allows, must give the same bits (stress, tangent, state, and
+    /// the dissipation from the kept yield stress) — over committed states from virgin to
+    /// strongly hardened (made by [`RambergOsgood::state`] and by chains of return maps), strain
+    /// steps from tiny (the DNT's near-elastic points) to large in both directions, trial
+    /// stresses within ±2e-11 of the yield stress (across the 1e-11 margins of the elastic
+    /// test), and steps around the switch a (|τtr|/τ0)^n = rhs of the Newton start.
     #[test]
-    fn skipping_the_start_power_keeps_the_bits() {
+    fn fast_return_map_keeps_the_bits() {
         let mut checked = 0;
         for m in [M, RambergOsgood { n: 3.0, ..M }] {
             let a = m.alpha * m.tau0 / m.g12;
-            for kappa in [0.0, 1e-9, 1e-6, 1e-4, 3e-3, 2e-2] {
-                let committed = ShearState {
-                    plastic_strain: 0.3 * kappa,
-                    accumulated: kappa,
-                };
-                let base = committed.plastic_strain + m.yield_stress(kappa) / m.g12;
-                let mut steps: Vec<f64> = (0..60).map(|i| 1e-9 * 1.4_f64.powi(i)).collect();
+            let mut states: Vec<ShearState> = [0.0, 1e-12, 1e-9, 1e-6, 1e-4, 3e-3, 2e-2]
+                .iter()
+                .map(|&k| m.state(0.3 * k, k))
+                .collect();
+            // States reached by return maps: loading, then unloading into reverse plasticity.
+            let mut st = ShearState::default();
+            for g in [2e-3, 5e-3, 1.2e-2, 3e-2, -1e-2, -4e-2] {
+                st = m.return_map(&st, g).state;
+                states.push(st);
+            }
+            for committed in states {
+                let kappa = committed.accumulated;
+                let y = committed.yield_stress;
+                let base = committed.plastic_strain + y / m.g12;
+                let mut strains: Vec<f64> = (0..60).map(|i| base + 1e-9 * 1.4_f64.powi(i)).collect();
+                for k in -40..=40 {
+                    let s_tr = y * (1.0 + k as f64 * 5e-13);
+                    strains.push(committed.plastic_strain + s_tr / m.g12);
+                }
+                strains.extend([committed.plastic_strain + 0.5 * y / m.g12, committed.plastic_strain]);
                 // |τtr| where a (|τtr|/τ0)^n = κ + |τtr|/G, by bisection, and steps around it.
                 let f = |s: f64| a * (s / m.tau0).powf(m.n) - kappa - s / m.g12;
-                let (mut lo, mut hi) = (m.yield_stress(kappa).max(1e-9), 1e4);
+                let (mut lo, mut hi) = (y.max(1e-9), 1e4);
                 for _ in 0..200 {
                     let mid = 0.5 * (lo + hi);
                     if f(mid) > 0.0 {
@@ -577,32 +637,30 @@ mod tests {
                     }
                 }
                 for k in -20..=20 {
-                    let s_switch = lo * (1.0 + k as f64 * 1e-14);
-                    steps.push(s_switch / m.g12 + committed.plastic_strain - base);
+                    strains.push(committed.plastic_strain + lo * (1.0 + k as f64 * 1e-14) / m.g12);
                 }
-                for dg in steps {
+                for gamma0 in strains {
                     for sign in [1.0, -1.0] {
+                        // Mirrored about the plastic strain: the same |τtr| of the other sign.
                         let gamma = if sign > 0.0 {
-                            base + dg
+                            gamma0
                         } else {
-                            2.0 * committed.plastic_strain - base - dg
+                            2.0 * committed.plastic_strain - gamma0
                         };
                         let fast = m.return_map_with(&committed, gamma, true);
-                        let full = m.return_map_with(&committed, gamma, false);
-                        assert_eq!(
-                            fast.stress.to_bits(),
-                            full.stress.to_bits(),
-                            "n {} κ {kappa} dγ {dg}",
-                            m.n
-                        );
-                        assert_eq!(fast.tangent.to_bits(), full.tangent.to_bits());
-                        assert_eq!(fast.state, full.state);
+                        let plain = m.return_map_with(&committed, gamma, false);
+                        let at = format!("n {} κ {kappa} γ {gamma}", m.n);
+                        assert_eq!(fast.stress.to_bits(), plain.stress.to_bits(), "{at}");
+                        assert_eq!(fast.tangent.to_bits(), plain.tangent.to_bits(), "{at}");
+                        assert_eq!(fast.state, plain.state, "{at}");
+                        let d = m.dissipation(fast.state.accumulated);
+                        assert_eq!(m.dissipation_of(&fast.state).to_bits(), d.to_bits(), "{at}");
                         checked += 1;
                     }
                 }
             }
         }
-        assert_eq!(checked, 2 * 6 * 101 * 2);
+        assert_eq!(checked, 2 * 13 * 184 * 2);
     }
 
     #[test]
