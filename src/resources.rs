@@ -137,6 +137,9 @@ pub struct GlobalSystem {
     pub pattern_builds: usize,
     /// Assemblies (element evaluations and scatters of the residual) performed.
     pub assemblies: usize,
+    /// Scatters of the tangent (with or without the border terms) performed: identifies the
+    /// border column that goes with the current factorization.
+    pub tangent_scatters: usize,
     /// Whether `values` (and the border terms) hold the tangent of the last evaluation.
     pub tangent: TangentState,
 }

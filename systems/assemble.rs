@@ -393,6 +393,7 @@ pub fn scatter_tangent(
     }
     let t0 = std::time::Instant::now();
     let sys = &mut *sys;
+    sys.tangent_scatters += 1;
     sys.values.fill(0.0);
     if border {
         sys.border_rhs.clear();

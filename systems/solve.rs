@@ -677,13 +677,35 @@ fn load_point(world: &World) -> (f64, f64) {
     (world.resource::<crate::resources::LoadState>().applied, p)
 }
 
+/// The last condensed tangent and the factorization and border column it was computed with: a
+/// chord step under dissipation control solves with the same factor for the same border column,
+/// so it reuses them instead of solving again (the same numbers).
+#[derive(Resource, Default)]
+struct CondensedCache {
+    key: Option<(crate::solver::SolverCounters, usize)>,
+    w: Vec<f64>,
+    kt: f64,
+}
+
 /// With the tangent factorized and the border terms assembled: `w = K_ff⁻¹(−K_fp û)` and the
 /// condensed tangent `K_t = ûᵀK_pp û − (−K_fp û)·w` (N/mm), i.e. dP/dU at fixed equilibrium.
 fn condensed_tangent(world: &mut World) -> Result<(Vec<f64>, f64), String> {
+    let key = {
+        let sys = world.resource::<GlobalSystem>();
+        sys.solver.as_ref().map(|s| (s.counters, sys.tangent_scatters))
+    };
+    if let Some(c) = world.get_resource::<CondensedCache>() {
+        if key.is_some() && c.key == key {
+            return Ok((c.w.clone(), c.kt));
+        }
+    }
     let mut w = world.resource::<GlobalSystem>().border_rhs.clone();
     solve_again(world, &mut w)?;
     let sys = world.resource::<GlobalSystem>();
     let kt = sys.border_kuu - dot(&sys.border_rhs, &w);
+    // The key after the solve: a fallback inside it (LBLᵀ, LU) changed the factor.
+    let key = sys.solver.as_ref().map(|s| (s.counters, sys.tangent_scatters));
+    world.insert_resource(CondensedCache { key, w: w.clone(), kt });
     Ok((w, kt))
 }
 
