@@ -68,32 +68,67 @@ pub struct SparsePattern {
 impl SparsePattern {
     /// Lower-triangle pattern of the union of the element dof lists (global dofs mapped through
     /// `map`).
-    pub fn build<'a>(map: &DofMap, elements: impl Iterator<Item = &'a [usize]>) -> Self {
+    pub fn build<'a>(map: &DofMap, elements: impl Iterator<Item = &'a [usize]> + Clone) -> Self {
         let n = map.n_free;
-        let mut cols: Vec<Vec<u32>> = vec![Vec::new(); n];
+        // Two passes over the element cliques: count the (duplicated) entries per column, then
+        // write them into one flat array at the column offsets; then sort and deduplicate each
+        // column in place and compact (no per-column allocations).
+        let mut count = vec![1usize; n]; // the diagonal, kept even for an isolated dof
+        for dofs in elements.clone() {
+            for &dj in dofs {
+                let j = map.free_index[dj];
+                if j == NONE {
+                    continue;
+                }
+                count[j as usize] += dofs
+                    .iter()
+                    .filter(|&&di| {
+                        let i = map.free_index[di];
+                        i != NONE && i >= j
+                    })
+                    .count();
+            }
+        }
+        let mut start = Vec::with_capacity(n + 1);
+        start.push(0usize);
+        for c in &count {
+            start.push(start.last().copied().unwrap_or(0) + c);
+        }
+        let mut flat = vec![0u32; start[n]];
+        let mut fill: Vec<usize> = start[..n].to_vec();
+        for (j, f) in fill.iter_mut().enumerate() {
+            flat[*f] = j as u32;
+            *f += 1;
+        }
         for dofs in elements {
             for &dj in dofs {
                 let j = map.free_index[dj];
                 if j == NONE {
                     continue;
                 }
-                let col = &mut cols[j as usize];
+                let f = &mut fill[j as usize];
                 for &di in dofs {
                     let i = map.free_index[di];
                     if i != NONE && i >= j {
-                        col.push(i);
+                        flat[*f] = i;
+                        *f += 1;
                     }
                 }
             }
         }
         let mut col_ptr = Vec::with_capacity(n + 1);
         col_ptr.push(0);
-        let mut row_idx = Vec::new();
-        for (j, col) in cols.iter_mut().enumerate() {
-            col.push(j as u32); // keep the diagonal even for an isolated dof
+        let mut row_idx = Vec::with_capacity(start[n] / 2);
+        for j in 0..n {
+            let col = &mut flat[start[j]..start[j + 1]];
             col.sort_unstable();
-            col.dedup();
-            row_idx.extend(col.iter().map(|&i| i as usize));
+            let mut last = u32::MAX;
+            for &i in col.iter() {
+                if i != last {
+                    row_idx.push(i as usize);
+                    last = i;
+                }
+            }
             col_ptr.push(row_idx.len());
         }
         Self { n, col_ptr, row_idx }

@@ -38,9 +38,14 @@ pub fn rebuild_pattern(
     let t0 = std::time::Instant::now();
     let pattern = SparsePattern::build(&dofs.map, q.iter().map(|(_, d, ..)| d.0.as_slice()));
     let mut keyed: Vec<((u8, usize, usize), Entity)> = Vec::with_capacity(order.entities.len() + 64);
-    for (e, d, mut s, pe, ie, seg) in q.iter_mut() {
-        pattern.slots(&dofs.map, &d.0, &mut s.slots);
-        s.set_spans(&d.0);
+    // The slots of each element, on all threads (each element's own; no order involved).
+    q.par_iter_mut()
+        .batching_strategy(kernel_batches())
+        .for_each(|(_, d, mut s, ..)| {
+            pattern.slots(&dofs.map, &d.0, &mut s.slots);
+            s.set_spans(&d.0);
+        });
+    for (e, _, _, pe, ie, seg) in q.iter() {
         let key = match (pe, ie, seg) {
             (Some(p), ..) => (0, p.ply_index, p.quad),
             (_, Some(i), _) => (1, i.index, i.quad),
