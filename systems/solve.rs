@@ -316,9 +316,16 @@ pub fn solve_equilibrium(world: &mut World) {
         let t0 = std::time::Instant::now();
         world.run_schedule(DamageRound);
         if debug_newton() {
-            let pulled = conjugate_load(world.resource::<Dofs>(), &world.resource::<GlobalSystem>().force);
+            // The round may have added dofs (augmentation): the force vector is then that of the
+            // old numbering until the next evaluation.
+            let (dofs, force) = (world.resource::<Dofs>(), &world.resource::<GlobalSystem>().force);
+            let pulled = if force.len() == dofs.map.n_dofs {
+                format!("{:.6e} N", conjugate_load(dofs, force))
+            } else {
+                "not evaluated since the dofs changed".to_string()
+            };
             eprintln!(
-                "damage round {round}: changed {} iterations {} pulled-end force {pulled:.6e} N",
+                "damage round {round}: changed {} iterations {} pulled-end force {pulled}",
                 world.resource::<DamageChanged>().0,
                 eq.iterations
             );
