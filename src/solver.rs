@@ -251,9 +251,18 @@ impl LinearSolver {
     /// Numeric factorization of `values` (in pattern order). Falls back to LU on a zero pivot.
     pub fn factorize(&mut self, values: &[f64]) -> Result<(), SolveError> {
         let t0 = std::time::Instant::now();
-        for (v, &k) in self.permuted_values.iter_mut().zip(&self.gather) {
-            *v = values[k];
-        }
+        // The gather into the permuted order, on all threads of the compute pool (a copy).
+        let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        let chunk = self.gather.len().div_ceil(pool.thread_num().max(1)).max(1);
+        pool.scope(|scope| {
+            for (out, idx) in self.permuted_values.chunks_mut(chunk).zip(self.gather.chunks(chunk)) {
+                scope.spawn(async move {
+                    for (v, &k) in out.iter_mut().zip(idx) {
+                        *v = values[k];
+                    }
+                });
+            }
+        });
         let a = SparseColMatRef::new(self.permuted.as_ref(), &self.permuted_values);
         self.counters.numeric_factorizations += 1;
         let res = self.symbolic.factorize_numeric_ldlt::<f64>(

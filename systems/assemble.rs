@@ -399,7 +399,6 @@ pub fn scatter_tangent(
     let t0 = std::time::Instant::now();
     let sys = &mut *sys;
     sys.tangent_scatters += 1;
-    sys.values.fill(0.0);
     if border {
         sys.border_rhs.clear();
         sys.border_rhs.resize(dofs.map.n_free, 0.0);
@@ -423,6 +422,8 @@ pub fn scatter_tangent(
     }
     let items = &items;
     for_each_thread_range(&mut sys.values, &sys.tangent_ranges, |lo, values| {
+        // Each thread clears its own range first.
+        values.fill(0.0);
         let (lo, hi) = (lo as u32, (lo + values.len()) as u32);
         for &(_, s, k) in items {
             // An element whose slots all lie outside this range adds nothing here: skipped
