@@ -275,6 +275,37 @@ pub fn balanced_ranges(spans: &[[u32; 2]], weights: &[u32], n: usize, parts: usi
     bounds
 }
 
+/// Splits `out` into the contiguous ranges with boundaries `bounds` (one per thread of the
+/// compute pool, [`crate::assembly::balanced_ranges`]; equal ranges if `bounds` does not cover
+/// `out`) and runs `fill(start, range)` on each, in parallel. A scatter that adds into its range
+/// in the stable element order then sums every entry in the same order for any split and any
+/// thread count.
+pub fn for_each_thread_range(out: &mut [f64], bounds: &[usize], fill: impl Fn(usize, &mut [f64]) + Sync) {
+    let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+    let n = out.len();
+    let equal: Vec<usize>;
+    let bounds = if bounds.first() == Some(&0) && bounds.last() == Some(&n) && bounds.len() >= 2 {
+        bounds
+    } else {
+        let parts = pool.thread_num().max(1);
+        let chunk = n.div_ceil(parts).max(1);
+        equal = (0..=parts).map(|c| (c * chunk).min(n)).collect();
+        &equal
+    };
+    let fill = &fill;
+    pool.scope(|scope| {
+        let mut rest = out;
+        for w in bounds.windows(2) {
+            let (range, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
+            rest = tail;
+            let start = w[0];
+            if !range.is_empty() {
+                scope.spawn(async move { fill(start, range) });
+            }
+        }
+    });
+}
+
 /// Scatters one element's matrix into one range of the value array: `values[slot − lo] += k` for
 /// every slot in `lo .. lo + values.len()` (one thread's share of a parallel scatter; local entries
 /// in the upper triangle or on a prescribed dof have the slot [`NONE`] and are skipped).

@@ -122,10 +122,7 @@ impl RambergOsgood {
     /// Dp(κ) = ∫₀^κ τy dκ' = n/(n+1) τy(κ) κ (MPa = mJ/mm³). Returns 0 for
     /// κ ≤ 0.
     pub fn dissipation(&self, kappa: f64) -> f64 {
-        if kappa.is_nan() || kappa <= 0.0 {
-            return 0.0;
-        }
-        self.n / (self.n + 1.0) * self.yield_stress(kappa) * kappa
+        self.dissipation_of(&self.state(0.0, kappa))
     }
 
     /// [`RambergOsgood::dissipation`] of a state from its kept yield stress
@@ -541,6 +538,20 @@ mod tests {
         assert!(rel(coarse.state.accumulated, fine.state.accumulated) < 1e-10);
     }
 
+    /// The bracket [lo, hi] of a sign change of an increasing `f` (f(lo) ≤ 0 < f(hi)) after 200
+    /// bisections: to the last bit.
+    fn bisect(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> (f64, f64) {
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if f(mid) > 0.0 {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        (lo, hi)
+    }
+
     /// The return map against the root of h(s) = α (τ0/G)(s/τ0)^n − κ_n − (|τtr| − s)/G found by
     /// 200 bisections on [0, |τtr|] (to the last bit), over mild plasticity (a return of a few
     /// per cent of |τtr|) and strong plasticity (large strain steps from a hardened state), and
@@ -560,15 +571,7 @@ mod tests {
                     let r = m.return_map(&committed, gamma);
                     let s_tr = m.g12 * (gamma - kappa);
                     let h = |s: f64| a * (s / m.tau0).powf(m.n) - kappa - (s_tr - s) / m.g12;
-                    let (mut lo, mut hi) = (0.0_f64, s_tr);
-                    for _ in 0..200 {
-                        let mid = 0.5 * (lo + hi);
-                        if h(mid) > 0.0 {
-                            hi = mid;
-                        } else {
-                            lo = mid;
-                        }
-                    }
+                    let (lo, hi) = bisect(h, 0.0, s_tr);
                     let root = 0.5 * (lo + hi);
                     assert!(
                         rel(r.stress, root) < 1e-13,
@@ -627,15 +630,7 @@ mod tests {
                 strains.extend([committed.plastic_strain + 0.5 * y / m.g12, committed.plastic_strain]);
                 // |τtr| where a (|τtr|/τ0)^n = κ + |τtr|/G, by bisection, and steps around it.
                 let f = |s: f64| a * (s / m.tau0).powf(m.n) - kappa - s / m.g12;
-                let (mut lo, mut hi) = (y.max(1e-9), 1e4);
-                for _ in 0..200 {
-                    let mid = 0.5 * (lo + hi);
-                    if f(mid) > 0.0 {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                }
+                let (lo, _) = bisect(f, y.max(1e-9), 1e4);
                 for k in -20..=20 {
                     strains.push(committed.plastic_strain + lo * (1.0 + k as f64 * 1e-14) / m.g12);
                 }

@@ -252,15 +252,10 @@ impl LinearSolver {
     pub fn factorize(&mut self, values: &[f64]) -> Result<(), SolveError> {
         let t0 = std::time::Instant::now();
         // The gather into the permuted order, on all threads of the compute pool (a copy).
-        let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
-        let chunk = self.gather.len().div_ceil(pool.thread_num().max(1)).max(1);
-        pool.scope(|scope| {
-            for (out, idx) in self.permuted_values.chunks_mut(chunk).zip(self.gather.chunks(chunk)) {
-                scope.spawn(async move {
-                    for (v, &k) in out.iter_mut().zip(idx) {
-                        *v = values[k];
-                    }
-                });
+        let gather = &self.gather;
+        crate::assembly::for_each_thread_range(&mut self.permuted_values, &[], |start, out| {
+            for (v, &k) in out.iter_mut().zip(&gather[start..]) {
+                *v = values[k];
             }
         });
         let a = SparseColMatRef::new(self.permuted.as_ref(), &self.permuted_values);
