@@ -4,7 +4,7 @@
 use bevy_ecs::prelude::*;
 
 use crate::pipeline::{DamageRound, NewtonIteration};
-use crate::resources::{Case, Dofs, Equilibrium, GlobalSystem, StageTimers};
+use crate::resources::{Case, Dofs, Equilibrium, GlobalSystem, MeshGeometry, StageTimers};
 
 /// Relative residual of the last Newton iterate, and the largest reaction norm of a converged
 /// state so far (N), the floor of the residual's reference force.
@@ -43,6 +43,28 @@ pub struct CycleSavings {
 /// Secant-phase steps extrapolated past α = 1 (`solver.secant_extrapolation`) over the run.
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct SecantExtrapolations(pub usize);
+
+/// Newton phases ended because an iterate moved a dof farther than the model's size
+/// ([`runaway_displacement`]) over the run, all attempts.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct RunawayIterates(pub usize);
+
+/// The largest |u| of the iterate and the limit it broke, when an iterate has run away: some
+/// dof (a mesh node's or a ghost copy's) has moved farther than the model's largest extent
+/// (`MeshGeometry::modelled_length`/`modelled_width`; 50 mm for the DNT quarter). A
+/// small-strain model whose load end moves about a millimetre has no equilibrium there: such
+/// an iterate follows a mode that nothing holds (a cut-off fragment whose shear tangent has
+/// collapsed), and the residual, judged against the reaction, can stay moderate because that
+/// mode carries no force. On the DNT cases such a phase never came back: on the fine one it went
+/// on to physical nodes at 80–121 mm and ghost copies at 3.5e6 mm, where every factorization, LU
+/// included, failed the solve's residual check (and the LU cost 1.3 GB). So the phase ends as
+/// diverged there, before the next solve, and the attempt goes on as after any failed phase.
+pub fn runaway_displacement(world: &World) -> Option<(f64, f64)> {
+    let g = world.resource::<MeshGeometry>();
+    let limit = g.modelled_length.max(g.modelled_width);
+    let umax = world.resource::<Dofs>().u.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    (umax > limit).then_some((umax, limit))
+}
 
 /// Secant-phase steps solved with the factor of an earlier iteration of the phase (chord steps,
 /// `solver.secant_factor_reuse`) over the run, all attempts.
@@ -1029,6 +1051,13 @@ fn newton_iterations(
         let rn = norm(&r);
         if !rn.is_finite() {
             return Err((iters, "residual is not finite".into()));
+        }
+        if let Some((umax, limit)) = runaway_displacement(world) {
+            world.resource_mut::<RunawayIterates>().0 += 1;
+            return Err((
+                iters,
+                format!("Newton diverged (a displacement of {umax:.3e} mm, beyond the model's size {limit} mm)"),
+            ));
         }
         // Reference force: the current reaction, but not less than a tenth of the largest
         // converged one (a fully separated specimen carries ~no load, and its residual must
