@@ -64,6 +64,8 @@ impl RunOptions {
 pub struct Summary {
     /// Case name.
     pub case: String,
+    /// Element size le of the refined zone, as configured (`mesh.element_size`, mm).
+    pub element_size_mm: f64,
     /// Total dofs at the start.
     pub dofs: usize,
     /// Ply elements.
@@ -195,6 +197,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         .unwrap_or(0.0);
     Summary {
         case: case.name.clone(),
+        element_size_mm: case.mesh.element_size,
         dofs: report.dofs,
         ply_elements: report.ply_elements,
         interface_elements: report.interface_elements,

@@ -505,9 +505,24 @@ fn miss_analysis(
                     ))
                 })
                 .collect();
+            // The spacing rule of DESIGN 3.3 against the mean spacing of the cracks crossing the
+            // band along the split, in element lengths of the refined zone.
+            let le = num("element_size_mm");
+            let along = dens[ipk] * split[ipk];
+            let spacing = if le > 0.0 && along >= 1.0 {
+                format!(
+                    " The {along:.0} cracks along the split are {:.2} element lengths apart on average (le = \
+                     {le:.2} mm, `element_size_mm`); the spacing rule of DESIGN 3.3 lets a new crack start \
+                     at most every other element, about 1/(2 le) = {:.2} /mm.",
+                    split[ipk] / (along * le),
+                    0.5 / le
+                )
+            } else {
+                String::new()
+            };
             format!(
                 "At the peak: {:.0} transverse cracks, {:.0} of them open (a failed point), {:.2} /mm \
-                 along {:.1} mm of split. Earlier, at {}.",
+                 along {:.1} mm of split. Earlier, at {}.{spacing}",
                 at("transverse_cracks")?,
                 at("open_transverse_cracks")?,
                 dens[ipk],
@@ -965,5 +980,32 @@ mod tests {
             wedge.contains("2.3° for the failed area, 5.7° with the process zone"),
             "{wedge}"
         );
+    }
+
+    /// The density miss states the cracks' mean spacing in element lengths against the spacing
+    /// rule of DESIGN 3.3: 2.4 /mm along 10 mm is 24 cracks, 10/(24 · 0.2) = 2.08 element lengths
+    /// apart, and the rule's density 1/(2 le) = 2.50 /mm; without `element_size_mm` the sentence
+    /// is left out.
+    #[test]
+    fn the_density_miss_states_the_spacing_in_elements() {
+        let h = table(&[
+            ("nominal_stress_mpa", [100.0, 200.0, 250.0]),
+            ("split_length_mm", [0.0, 4.0, 10.0]),
+            ("transverse_crack_density_per_mm", [0.0, 2.5, 2.4]),
+            ("transverse_cracks", [0.0, 10.0, 30.0]),
+            ("open_transverse_cracks", [0.0, 5.0, 20.0]),
+        ]);
+        let checks = [failed("transverse crack density along the split at the peak")];
+        let s = serde_json::json!({"element_size_mm": 0.2});
+        let m = miss_analysis(&checks, &h, Path::new("history.csv"), &s, 250.0, 2).unwrap();
+        let text = &m[0].1;
+        assert!(text.contains("2.40 /mm along 10.0 mm of split"), "{text}");
+        assert!(
+            text.contains("The 24 cracks along the split are 2.08 element lengths apart"),
+            "{text}"
+        );
+        assert!(text.contains("1/(2 le) = 2.50 /mm"), "{text}");
+        let none = miss_analysis(&checks, &h, Path::new("history.csv"), &serde_json::json!({}), 250.0, 2).unwrap();
+        assert!(!none[0].1.contains("element lengths"), "{}", none[0].1);
     }
 }
