@@ -459,16 +459,20 @@ fn miss_analysis(
         } else if q.starts_with("split initiation") {
             let split = h.col("split_length_mm", hpath)?;
             let first = num("first_split_element_stress_mpa");
-            format!(
-                "The first split element came at {first:.1} MPa ({:.2} of the strength). The split \
-                 reached 0.2 mm at {}, 0.5 mm at {}, 1 mm at {}, 2 mm at {} and 5 mm at {}.",
-                first / peak,
-                fmt_stress(stress_where(stress, split, 0.2 - 1e-9)),
-                fmt_stress(stress_where(stress, split, 0.5 + 1e-9)),
-                fmt_stress(stress_where(stress, split, 1.0)),
-                fmt_stress(stress_where(stress, split, 2.0)),
-                fmt_stress(stress_where(stress, split, 5.0)),
-            )
+            if !(first > 0.0) && split.iter().all(|&l| l <= 0.0) {
+                "No split element was inserted in the run (the split length is 0 at every increment).".to_string()
+            } else {
+                format!(
+                    "The first split element came at {first:.1} MPa ({:.2} of the strength). The split \
+                     reached 0.2 mm at {}, 0.5 mm at {}, 1 mm at {}, 2 mm at {} and 5 mm at {}.",
+                    first / peak,
+                    fmt_stress(stress_where(stress, split, 0.2 - 1e-9)),
+                    fmt_stress(stress_where(stress, split, 0.5 + 1e-9)),
+                    fmt_stress(stress_where(stress, split, 1.0)),
+                    fmt_stress(stress_where(stress, split, 2.0)),
+                    fmt_stress(stress_where(stress, split, 5.0)),
+                )
+            }
         } else if q.starts_with("delamination wedge") {
             let (l, af, ap) = (
                 at("split_length_mm")?,
@@ -1007,5 +1011,29 @@ mod tests {
         assert!(text.contains("1/(2 le) = 2.50 /mm"), "{text}");
         let none = miss_analysis(&checks, &h, Path::new("history.csv"), &serde_json::json!({}), 250.0, 2).unwrap();
         assert!(!none[0].1.contains("element lengths"), "{}", none[0].1);
+    }
+
+    /// A run without any split element says so instead of quoting a first split at 0 MPa.
+    #[test]
+    fn the_split_miss_of_a_run_without_splits() {
+        let h = table(&[
+            ("nominal_stress_mpa", [100.0, 200.0, 250.0]),
+            ("split_length_mm", [0.0, 0.0, 0.0]),
+        ]);
+        let checks = [failed("split initiation (split > 0.5 mm) / ultimate strength")];
+        let m = miss_analysis(&checks, &h, Path::new("history.csv"), &serde_json::json!({}), 250.0, 2).unwrap();
+        assert!(m[0].1.starts_with("No split element was inserted"), "{}", m[0].1);
+        let h = table(&[
+            ("nominal_stress_mpa", [100.0, 200.0, 250.0]),
+            ("split_length_mm", [0.0, 0.4, 0.6]),
+        ]);
+        let s = serde_json::json!({"first_split_element_stress_mpa": 150.0});
+        let m = miss_analysis(&checks, &h, Path::new("history.csv"), &s, 250.0, 2).unwrap();
+        assert!(
+            m[0].1.contains("came at 150.0 MPa (0.60 of the strength)"),
+            "{}",
+            m[0].1
+        );
+        assert!(m[0].1.contains("0.5 mm at 250 MPa"), "{}", m[0].1);
     }
 }
