@@ -931,6 +931,11 @@ mod tests {
         }
     }
 
+    /// The misses of a three-row history whose peak (250 MPa) is its last row.
+    fn misses(checks: &[Check], h: &HistoryTable, s: &serde_json::Value) -> Vec<(String, String)> {
+        miss_analysis(checks, h, Path::new("history.csv"), s, 250.0, 2).unwrap()
+    }
+
     fn failed(quantity: &str) -> Check {
         Check {
             quantity: quantity.into(),
@@ -963,7 +968,7 @@ mod tests {
             },
         ];
         let s = serde_json::json!({});
-        let m = miss_analysis(&checks, &h, Path::new("history.csv"), &s, 250.0, 2).unwrap();
+        let m = misses(&checks, &h, &s);
         assert_eq!(m.len(), 2, "only the failed rows: {m:?}");
         let balance = &m[0].1;
         // Gaps W − U − D − R: 0, −0.1, −0.2 mJ; the first largest relative error is row 2.
@@ -1001,7 +1006,7 @@ mod tests {
         ]);
         let checks = [failed("transverse crack density along the split at the peak")];
         let s = serde_json::json!({"element_size_mm": 0.2});
-        let m = miss_analysis(&checks, &h, Path::new("history.csv"), &s, 250.0, 2).unwrap();
+        let m = misses(&checks, &h, &s);
         let text = &m[0].1;
         assert!(text.contains("2.40 /mm along 10.0 mm of split"), "{text}");
         assert!(
@@ -1009,7 +1014,7 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("1/(2 le) = 2.50 /mm"), "{text}");
-        let none = miss_analysis(&checks, &h, Path::new("history.csv"), &serde_json::json!({}), 250.0, 2).unwrap();
+        let none = misses(&checks, &h, &serde_json::json!({}));
         assert!(!none[0].1.contains("element lengths"), "{}", none[0].1);
     }
 
@@ -1021,14 +1026,14 @@ mod tests {
             ("split_length_mm", [0.0, 0.0, 0.0]),
         ]);
         let checks = [failed("split initiation (split > 0.5 mm) / ultimate strength")];
-        let m = miss_analysis(&checks, &h, Path::new("history.csv"), &serde_json::json!({}), 250.0, 2).unwrap();
+        let m = misses(&checks, &h, &serde_json::json!({}));
         assert!(m[0].1.starts_with("No split element was inserted"), "{}", m[0].1);
         let h = table(&[
             ("nominal_stress_mpa", [100.0, 200.0, 250.0]),
             ("split_length_mm", [0.0, 0.4, 0.6]),
         ]);
         let s = serde_json::json!({"first_split_element_stress_mpa": 150.0});
-        let m = miss_analysis(&checks, &h, Path::new("history.csv"), &s, 250.0, 2).unwrap();
+        let m = misses(&checks, &h, &s);
         assert!(
             m[0].1.contains("came at 150.0 MPa (0.60 of the strength)"),
             "{}",
