@@ -28,6 +28,18 @@ pub enum ConfigError {
         /// Parser message (names the key and the line).
         message: String,
     },
+    /// A command-line override `--set KEY=VALUE` could not be applied.
+    #[error("{file}: override `--set {key}={value}`: {message}")]
+    Override {
+        /// The case file the override applies to.
+        file: PathBuf,
+        /// Dotted path of the field, e.g. `materials.e_glass_913.cohesive.g_ic` or `plies[1].cracking`.
+        key: String,
+        /// The value as given.
+        value: String,
+        /// What is wrong (no such table, index out of range, wrong type, unknown field, ...).
+        message: String,
+    },
     /// A value is outside its allowed range.
     #[error("{file}: field `{field}` = {value} is invalid: allowed {allowed}")]
     Invalid {
@@ -636,7 +648,7 @@ pub struct CaseConfig {
     /// Case name; names the output folder and the recording.
     pub name: String,
     /// Material card files (TOML, one `[NAME]` table per material) relative to this file.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub material_files: Vec<String>,
     /// Inline materials by name (override cards of the same name).
     #[serde(default)]
@@ -712,6 +724,90 @@ impl Check<'_> {
     }
 }
 
+/// One step of an override key: a table key, optionally indexing into an array (`plies[1]`).
+#[derive(Debug)]
+struct KeySegment {
+    name: String,
+    index: Option<usize>,
+}
+
+fn parse_key(key: &str) -> Result<Vec<KeySegment>, String> {
+    if key.is_empty() {
+        return Err("empty key".into());
+    }
+    key.split('.')
+        .map(|part| {
+            let (name, index) = match part.split_once('[') {
+                Some((n, rest)) => {
+                    let i = rest
+                        .strip_suffix(']')
+                        .and_then(|i| i.parse::<usize>().ok())
+                        .ok_or_else(|| format!("`{part}`: an index is written `name[0]`"))?;
+                    (n, Some(i))
+                }
+                None => (part, None),
+            };
+            if name.is_empty() {
+                return Err(format!("empty name in `{key}`"));
+            }
+            Ok(KeySegment {
+                name: name.to_string(),
+                index,
+            })
+        })
+        .collect()
+}
+
+/// Sets `value` at `path` in `root`. Every table on the way must exist; the last key may be new
+/// (an optional field left at its default), and a misspelt one is then caught by the schema.
+fn set_path(root: &mut toml::Value, path: &[KeySegment], value: toml::Value) -> Result<(), String> {
+    let mut here = root;
+    let mut walked = String::new();
+    for (i, seg) in path.iter().enumerate() {
+        let last = i + 1 == path.len();
+        let table = here
+            .as_table_mut()
+            .ok_or_else(|| format!("`{walked}` is a value, not a table"))?;
+        if !walked.is_empty() {
+            walked.push('.');
+        }
+        walked.push_str(&seg.name);
+        if last && seg.index.is_none() {
+            if let Some(old) = table.get(&seg.name) {
+                if old.is_table() && !value.is_table() {
+                    return Err(format!("`{walked}` is a table; set one of its fields"));
+                }
+            }
+            table.insert(seg.name.clone(), value);
+            return Ok(());
+        }
+        if !table.contains_key(&seg.name) {
+            let keys: Vec<&str> = table.keys().map(String::as_str).collect();
+            return Err(format!("no `{walked}` in the case (there: {})", keys.join(", ")));
+        }
+        let next = table.get_mut(&seg.name).ok_or_else(|| format!("no `{walked}`"))?;
+        here = match seg.index {
+            None => next,
+            Some(k) => {
+                let arr = next
+                    .as_array_mut()
+                    .ok_or_else(|| format!("`{walked}` is not an array"))?;
+                let n = arr.len();
+                let slot = arr
+                    .get_mut(k)
+                    .ok_or_else(|| format!("index {k} out of range: `{walked}` has {n} entries"))?;
+                walked.push_str(&format!("[{k}]"));
+                if last {
+                    *slot = value;
+                    return Ok(());
+                }
+                slot
+            }
+        };
+    }
+    Ok(())
+}
+
 fn read(path: &Path) -> Result<String, ConfigError> {
     std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
         file: path.to_path_buf(),
@@ -753,6 +849,52 @@ impl CaseConfig {
         case.materials = merged;
         case.validate()?;
         Ok(case)
+    }
+
+    /// The case with command-line overrides applied, each `KEY=VALUE`: KEY a dotted path into
+    /// the case as [`CaseConfig::effective_toml`] writes it (materials merged under
+    /// `materials.<name>`, array elements as `plies[1]`), VALUE a TOML value (`0.275`, `false`,
+    /// `[1.0, 2.0]`; anything that does not parse as one is taken as a string). The result is
+    /// validated like a loaded case; an error names the override and what is wrong.
+    pub fn with_overrides(&self, sets: &[String]) -> Result<CaseConfig, ConfigError> {
+        let err = |key: &str, value: &str, message: String| ConfigError::Override {
+            file: self.source.clone(),
+            key: key.to_string(),
+            value: value.to_string(),
+            message,
+        };
+        let mut root =
+            toml::Value::try_from(self).map_err(|e| err("", "", format!("cannot represent the case: {e}")))?;
+        for set in sets {
+            let Some((key, value)) = set.split_once('=') else {
+                return Err(err(set, "", "expected KEY=VALUE".into()));
+            };
+            let (key, value) = (key.trim(), value.trim());
+            let parsed = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+                Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(value.into())),
+                Err(_) => toml::Value::String(value.to_string()),
+            };
+            let segments = parse_key(key).map_err(|m| err(key, value, m))?;
+            set_path(&mut root, &segments, parsed).map_err(|m| err(key, value, m))?;
+        }
+        let mut case: CaseConfig = root.try_into().map_err(|e: toml::de::Error| {
+            let all = sets.join(" --set ");
+            let (key, value) = all.split_once('=').unwrap_or((&all, ""));
+            err(key, value, e.to_string().trim().replace('\n', " "))
+        })?;
+        case.source = self.source.clone();
+        case.validate()?;
+        Ok(case)
+    }
+
+    /// The case as one self-contained TOML text: every material inline under `materials`, no
+    /// `material_files`, every default written out. `afem run` saves it as `case.toml` beside
+    /// the results, so a run records exactly what it computed, overrides included, and the file
+    /// runs again as it is.
+    pub fn effective_toml(&self) -> Result<String, String> {
+        let mut c = self.clone();
+        c.material_files.clear();
+        toml::to_string_pretty(&c).map_err(|e| e.to_string())
     }
 
     /// Validates every value; called by `load`.

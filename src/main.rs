@@ -36,7 +36,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a case; writes history.csv, summary.json and <case>.rrd to the output folder.
+    /// Run a case; writes case.toml (the case as run), history.csv, summary.json and <case>.rrd
+    /// to the output folder.
     Run {
         /// Case file (TOML).
         case: PathBuf,
@@ -61,6 +62,11 @@ enum Command {
         /// Override mesh.element_size (mm).
         #[arg(long)]
         element_size: Option<f64>,
+        /// Override any field of the case, e.g. `--set materials.e_glass_913.cohesive.g_ic=0.275`
+        /// or `--set plies[0].cracking=false` (repeatable; the key is a dotted path into the
+        /// `case.toml` a run writes; `--set name=NAME` renames the run and its output folder).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Compare a finished (or stopped) DNT run with the test: prints the table and writes
     /// validation.md and the SVG plots into the run's folder.
@@ -160,11 +166,21 @@ fn main() -> ExitCode {
             increments,
             max_displacement,
             element_size,
+            sets,
         } => {
             let mut case = match load(&case) {
                 Ok(c) => c,
                 Err(code) => return code,
             };
+            if !sets.is_empty() {
+                case = match case.with_overrides(&sets) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        eprintln!("afem: invalid input: {e}");
+                        return ExitCode::from(EXIT_INPUT);
+                    }
+                };
+            }
             if let Some(n) = increments {
                 case.load.increments = n;
             }

@@ -293,6 +293,14 @@ pub fn run_case_with(
     customize(&mut world);
     if let Some(dir) = &opts.out_dir {
         std::fs::create_dir_all(dir).map_err(|e| out_err(dir, e))?;
+        let case_path = dir.join("case.toml");
+        let text = case.effective_toml().map_err(|e| out_err(&case_path, e))?;
+        let header = format!(
+            "# The case as run by afem {}, read from {}.\n# Materials inline, defaults and overrides written out: `afem run` on this file runs it again.\n",
+            env!("CARGO_PKG_VERSION"),
+            case.source.display()
+        );
+        std::fs::write(&case_path, header + &text).map_err(|e| out_err(&case_path, e))?;
         let csv = CsvSink::create(dir).map_err(|e| out_err(&dir.join("history.csv"), e))?;
         world.insert_resource(csv);
         let patterns = crate::output::PatternSink::create(dir).map_err(|e| out_err(&dir.join("patterns.jsonl"), e))?;
