@@ -13,6 +13,7 @@
 
 pub mod assembly;
 pub mod cohesive;
+pub mod compare;
 pub mod components;
 pub mod config;
 pub mod cut;

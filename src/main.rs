@@ -1,4 +1,5 @@
-//! `afem` command line: `afem run CASE.toml`, `afem check CASE.toml`, `afem validate OUT_DIR`.
+//! `afem` command line: `afem run CASE.toml`, `afem check CASE.toml`, `afem validate OUT_DIR`,
+//! `afem compare OUT_DIR...`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -77,6 +78,17 @@ enum Command {
         #[arg(long)]
         targets: Option<PathBuf>,
     },
+    /// Compare finished (or stopped) runs side by side: the DNT measures of each run's
+    /// summary.json and history.csv, and their change against the first run (a study's
+    /// reference). Prints a markdown table; `--out FILE` also writes it.
+    Compare {
+        /// The runs' output folders; the first is the reference.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Also write the table to this file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a case and print mesh and dof counts, element size against cohesive-zone lengths.
     Check {
         /// Case file (TOML).
@@ -110,6 +122,27 @@ fn main() -> ExitCode {
                     ExitCode::from(EXIT_INPUT)
                 }
             }
+        }
+        Command::Compare { runs, out } => {
+            let mut rows = Vec::new();
+            for dir in &runs {
+                match afem::compare::read_run(dir) {
+                    Ok(r) => rows.push(r),
+                    Err(e) => {
+                        eprintln!("afem: {e}");
+                        return ExitCode::from(EXIT_INPUT);
+                    }
+                }
+            }
+            let text = afem::compare::markdown(&rows);
+            say_raw!("{text}");
+            if let Some(path) = out {
+                if let Err(e) = std::fs::write(&path, &text) {
+                    eprintln!("afem: cannot write {}: {e}", path.display());
+                    return ExitCode::from(EXIT_INPUT);
+                }
+            }
+            ExitCode::SUCCESS
         }
         Command::Check { case } => {
             let case = match load(&case) {

@@ -166,6 +166,44 @@ fn peak_index(values: impl Iterator<Item = f64>) -> usize {
     best.0
 }
 
+/// The run's `summary.json` (its path and content).
+pub(crate) fn read_summary(out: &Path) -> Result<(PathBuf, serde_json::Value), ValidateError> {
+    let spath = out.join("summary.json");
+    let stext = std::fs::read_to_string(&spath).map_err(|source| ValidateError::Io {
+        path: spath.clone(),
+        source,
+    })?;
+    let s = serde_json::from_str(&stext).map_err(|e| ValidateError::Format {
+        path: spath.clone(),
+        message: e.to_string(),
+    })?;
+    Ok((spath, s))
+}
+
+/// A number of the summary, or an error naming it and the file.
+pub(crate) fn summary_number(s: &serde_json::Value, key: &str, path: &Path) -> Result<f64, ValidateError> {
+    s.get(key)
+        .and_then(|v| v.as_f64())
+        .ok_or_else(|| ValidateError::Format {
+            path: path.into(),
+            message: format!("missing number {key}"),
+        })
+}
+
+/// Secant stiffness σ/U at the peak of `stress` over that of the first increment (the initial
+/// modulus of the summary is the same first-increment secant, divided by the modelled length),
+/// and the index of the peak. 0 when there is no positive first secant.
+pub(crate) fn secant_ratio_at_peak(stress: &[f64], u: &[f64]) -> (f64, usize) {
+    let ipk = peak_index(stress.iter().copied());
+    let k = |i: usize| if u[i] > 0.0 { stress[i] / u[i] } else { 0.0 };
+    let ratio = if !stress.is_empty() && stress.len() == u.len() && k(0) > 0.0 {
+        k(ipk) / k(0)
+    } else {
+        0.0
+    };
+    (ratio, ipk)
+}
+
 fn within(v: f64, r: [f64; 2]) -> bool {
     v >= r[0] && v <= r[1]
 }
@@ -187,21 +225,8 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
         path: tpath.clone(),
         message: e.to_string(),
     })?;
-    let spath = out.join("summary.json");
-    let stext = std::fs::read_to_string(&spath).map_err(|source| ValidateError::Io {
-        path: spath.clone(),
-        source,
-    })?;
-    let s: serde_json::Value = serde_json::from_str(&stext).map_err(|e| ValidateError::Format {
-        path: spath.clone(),
-        message: e.to_string(),
-    })?;
-    let num = |k: &str| -> Result<f64, ValidateError> {
-        s.get(k).and_then(|v| v.as_f64()).ok_or_else(|| ValidateError::Format {
-            path: spath.clone(),
-            message: format!("missing number {k}"),
-        })
-    };
+    let (spath, s) = read_summary(out)?;
+    let num = |k: &str| summary_number(&s, k, &spath);
     let hpath = out.join("history.csv");
     let h = HistoryTable::read(&hpath)?;
     let stress = h.col("nominal_stress_mpa", &hpath)?;
@@ -297,16 +322,8 @@ pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, Vali
     }
 
     let r = range(&t, "secant_to_initial_modulus_at_peak", &tpath)?;
-    let ipk = peak_index(stress.iter().copied());
     let u = h.col("applied_displacement_mm", &hpath)?;
-    // Secant stiffness σ/U at the peak over that of the first increment (the initial modulus of
-    // the summary is the same first-increment secant, divided by the modelled length).
-    let k = |i: usize| if u[i] > 0.0 { stress[i] / u[i] } else { 0.0 };
-    let ratio = if !stress.is_empty() && k(0) > 0.0 {
-        k(ipk) / k(0)
-    } else {
-        0.0
-    };
+    let (ratio, ipk) = secant_ratio_at_peak(stress, u);
     checks.push(Check {
         quantity: "stress–displacement: secant stiffness at the peak / initial".into(),
         target: fmt_r(r, ""),
