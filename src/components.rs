@@ -298,6 +298,7 @@ pub struct FibreRupture {
     pub ruptured: bool,
     /// Elastic energy released at rupture, booked as dissipation (mJ).
     pub dissipated_mj: f64,
-    /// Element-averaged fibre strain ε11 that triggered the rupture (-).
+    /// Fibre strain ε11 that triggered the rupture (-): the element average, or its line average
+    /// over the fibre-line window when `fibre_rupture.averaging_length` > 0.
     pub strain: f64,
 }

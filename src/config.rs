@@ -144,6 +144,14 @@ pub struct ShearNonlinearityConfig {
 pub struct FibreRuptureConfig {
     /// Fibre-direction failure strain εf (-), in (0, 1).
     pub strain: f64,
+    /// Length ℓ (mm) along the fibres over which the rupture check averages the fibre strain:
+    /// the line average, over the window of length ℓ centred on the element's centroid, of the
+    /// element fibre strains of the intact elements on the same fibre line (mirrored at the DNT's
+    /// symmetry plane x = 0 for fibres along x). 0 (default): each element's own average
+    /// (DESIGN.md 3.5). An element at least ℓ long is checked on its own average either way. This
+    /// is a regularisation for mesh studies; the reference calibration does not give ℓ.
+    #[serde(default)]
+    pub averaging_length: f64,
 }
 
 /// Cohesive parameters (Yang & Cox mode-separated law, DESIGN.md 3.1).
@@ -1180,6 +1188,14 @@ impl Check<'_> {
         }
         if let Some(fr) = &m.fibre_rupture {
             self.range(&f("fibre_rupture.strain"), fr.strain, 0.0, 1.0, true, true)?;
+            self.range(
+                &f("fibre_rupture.averaging_length"),
+                fr.averaging_length,
+                0.0,
+                100.0,
+                false,
+                false,
+            )?;
         }
         if let Some(coh) = &m.cohesive {
             self.cohesive(&f("cohesive"), coh)?;

@@ -409,6 +409,19 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
         }
     }
     world.insert_resource(CrackLaws(crack_laws));
+    // Fibre-line windows of the rupture check (`fibre_rupture.averaging_length` > 0 only).
+    let mirror_x0 = matches!(case.geometry, GeometryConfig::Dnt { .. });
+    let per_ply = (0..n_plies)
+        .map(|i| {
+            let m = case.ply_material(i);
+            let len = m.fibre_rupture.map_or(0.0, |f| f.averaging_length);
+            (case.mechanisms.fibre_rupture && len > 0.0).then(|| {
+                let a = case.plies[i].angle_deg.to_radians();
+                crate::systems::damage::fibre_windows(&mesh.nodes, &mesh.quads, [a.cos(), a.sin()], len, mirror_x0)
+            })
+        })
+        .collect();
+    world.insert_resource(crate::systems::damage::FibreWindows { per_ply });
     world.insert_resource(LoadState::default());
     world.insert_resource(TangentMode::default());
     world.insert_resource(Equilibrium::default());
