@@ -201,32 +201,23 @@ fn main() -> ExitCode {
             element_size,
             sets,
         } => {
-            let mut case = match load(&case) {
+            // The shortening flags are overrides like `--set`, applied after it, through the same
+            // path (one validation, errors naming the override).
+            let mut sets = sets;
+            sets.extend(increments.map(|n| format!("load.increments={n}")));
+            sets.extend(max_displacement.map(|u| format!("load.max_displacement={u:?}")));
+            sets.extend(element_size.map(|h| format!("mesh.element_size={h:?}")));
+            let case = match load(&case) {
                 Ok(c) => c,
                 Err(code) => return code,
             };
-            if !sets.is_empty() {
-                case = match case.with_overrides(&sets) {
-                    Ok(c) => c,
-                    Err(e) => {
-                        eprintln!("afem: invalid input: {e}");
-                        return ExitCode::from(EXIT_INPUT);
-                    }
-                };
-            }
-            if let Some(n) = increments {
-                case.load.increments = n;
-            }
-            if let Some(u) = max_displacement {
-                case.load.max_displacement = u;
-            }
-            if let Some(h) = element_size {
-                case.mesh.element_size = h;
-            }
-            if let Err(e) = case.validate() {
-                eprintln!("afem: invalid input (command-line override): {e}");
-                return ExitCode::from(EXIT_INPUT);
-            }
+            let case = match case.with_overrides(&sets) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("afem: invalid input: {e}");
+                    return ExitCode::from(EXIT_INPUT);
+                }
+            };
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&case.name));
             let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
