@@ -231,6 +231,14 @@ impl Termination {
     }
 }
 
+/// A dissipation-controlled step counts as easy at up to this many times
+/// `solver.easy_iterations` Newton iterations per damage round. Each of its rounds starts off
+/// the constraint (the round's insertions changed the dissipation), and its rounds take a median
+/// of 6–12 iterations against 4.5–6 for the displacement steps of the same runs (main job and
+/// the parameter study's variants, `attempts.csv`): at the displacement steps' threshold almost no
+/// dissipation step grew τ, and a run that switched early crept at τ₀/10 for hundreds of steps.
+pub const DISSIPATION_EASY_FACTOR: usize = 2;
+
 /// Smallest pseudo-time step of relaxation, as a fraction of ΔU_min/U_max (ten halvings).
 pub const MIN_RELAXATION_DT: f64 = 1.0 / 1024.0;
 
@@ -317,7 +325,8 @@ fn attempt_increment(
 /// Under `path_following = "dissipation"` the first failed attempt switches the stepper to
 /// dissipation control for the rest of the run: each increment dissipates τ (first τ₀ from
 /// [`first_dissipation_step`]), τ is halved on failure and grown by 1.5 after easy increments
-/// (keeping the next |ΔU| under five largest displacement steps), and the run stops when τ falls
+/// ([`DISSIPATION_EASY_FACTOR`]; not on the step right after a halving; keeping the next |ΔU|
+/// under five largest displacement steps), and the run stops when τ falls
 /// below τ₀/64 (then relaxation at fixed U, if configured, is the last resort). From an elastic
 /// state the increment starts with a displacement step instead (see `solve_equilibrium`).
 pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -> Termination {
@@ -330,8 +339,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
     let mut relax: Option<Relaxation> = None;
     let mut relax_steps = 0usize;
     // Dissipation control (solver.path_following = "dissipation"): τ once switched.
-    let mut tau: Option<f64> = None;
-    let mut tau0 = 0.0;
+    let mut tau: Option<DissipationStepSize> = None;
     loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
             return Termination::Interrupted;
@@ -398,7 +406,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 relax = None;
                 du = du_min;
                 if let Some(t) = tau.as_mut() {
-                    *t = tau0 / 16.0;
+                    t.restart();
                 }
             }
             if relax_steps > case.solver.relaxation_steps {
@@ -413,7 +421,8 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         if committed >= case.load.max_displacement * (1.0 - 1e-12) {
             return Termination::ReachedMaxDisplacement;
         }
-        if let Some(t) = tau {
+        if let Some(mut step) = tau {
+            let t = step.tau;
             // One dissipation-controlled increment: Newton finds U with it (or, from an elastic
             // state, a displacement step of du whose damage rounds keep the constraint).
             {
@@ -436,29 +445,29 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                     if drop {
                         return Termination::LoadDrop;
                     }
-                    // Grow τ after an easy step, but keep the next |ΔU| near half the cap
-                    // (ten largest displacement steps), where the predictor is trusted.
-                    let easy = easy_increment(world, &case);
+                    // Keep the next |ΔU| near half the cap (ten largest displacement steps),
+                    // where the predictor is trusted.
+                    let easy = easy_increment(world, DISSIPATION_EASY_FACTOR * case.solver.easy_iterations);
                     let moved = (world.resource::<LoadState>().committed - committed).abs();
                     let limit = if moved > 0.0 {
                         5.0 * du_max / moved
                     } else {
                         f64::INFINITY
                     };
-                    tau = Some(t * (if easy { 1.5f64 } else { 1.0 }).min(limit));
-                    if easy {
+                    if step.converged(easy, limit) {
                         du = (du * 1.5).min(du_max);
                     }
+                    tau = Some(step);
                     relax_steps = 0;
                 }
                 Err(eq) => {
-                    let t = t * 0.5;
-                    tau = Some(t);
+                    let smallest = step.failed();
+                    tau = Some(step);
                     du = (du * 0.5).max(du_min);
-                    if t < tau0 / 64.0 * (1.0 - 1e-12) {
+                    if smallest {
                         let message = format!(
                             "dissipation control at the smallest step τ = {:.3e} mJ: {}",
-                            tau0 / 64.0,
+                            step.smallest(),
                             eq.failure.as_deref().unwrap_or_default()
                         );
                         match after_smallest_step(world, &case, &eq, message, du_min) {
@@ -478,8 +487,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 .is_some_and(|u| committed >= u * (1.0 - 1e-12))
         {
             // solver.dissipation_from reached: dissipation control from here on.
-            tau0 = switch_to_dissipation(world, &case, committed);
-            tau = Some(tau0);
+            tau = Some(DissipationStepSize::new(switch_to_dissipation(world, &case, committed)));
             continue;
         }
         let target = (committed + du).min(case.load.max_displacement);
@@ -487,7 +495,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         match attempt_increment(world, "displacement", &case, &mut on_increment) {
             Ok(true) => return Termination::LoadDrop,
             Ok(false) => {
-                if easy_increment(world, &case) {
+                if easy_increment(world, case.solver.easy_iterations) {
                     du = (du * 1.5).min(du_max);
                 }
                 relax_steps = 0;
@@ -495,8 +503,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             Err(eq) => {
                 if tau.is_none() && case.solver.path_following == crate::config::PathFollowing::Dissipation {
                     // Switch to dissipation control for the rest of the run.
-                    tau0 = switch_to_dissipation(world, &case, committed);
-                    tau = Some(tau0);
+                    tau = Some(DissipationStepSize::new(switch_to_dissipation(world, &case, committed)));
                     du = (du * 0.5).max(du_min);
                     continue;
                 }
@@ -510,6 +517,59 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 }
             }
         }
+    }
+}
+
+/// The step size of dissipation control once switched: τ (mJ) starts at τ₀, is halved when an
+/// attempt fails, and grows by 1.5 after an easy converged step unless that step came right after
+/// a halving (a halving that bracketed a fibre rupture, or a hard step, is not undone at once:
+/// growing there repeated the failed attempt, `attempts.csv` of the main job). The stepper gives
+/// up on τ below τ₀/64, and a quiet relaxation step restarts it at τ₀/16.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DissipationStepSize {
+    /// The first step τ₀ (mJ), from [`first_dissipation_step`].
+    pub tau0: f64,
+    /// The current step τ (mJ).
+    pub tau: f64,
+    /// The last attempt failed and halved τ.
+    pub cut: bool,
+}
+
+impl DissipationStepSize {
+    /// Starts at τ₀ (mJ).
+    pub fn new(tau0: f64) -> Self {
+        Self {
+            tau0,
+            tau: tau0,
+            cut: false,
+        }
+    }
+
+    /// The smallest τ the stepper tries (mJ): τ₀/64.
+    pub fn smallest(&self) -> f64 {
+        self.tau0 / 64.0
+    }
+
+    /// After a converged step: τ grows by 1.5 when the step was `easy` and did not follow a
+    /// halving, and never by more than `limit` (which may also shrink it: the factor that keeps
+    /// the next |ΔU| under the cap). Returns whether the step counted as easy for growth.
+    pub fn converged(&mut self, easy: bool, limit: f64) -> bool {
+        let grow = easy && !self.cut;
+        self.tau *= (if grow { 1.5f64 } else { 1.0 }).min(limit);
+        self.cut = false;
+        grow
+    }
+
+    /// After a failed attempt: halves τ. Returns true when τ is now below the smallest step.
+    pub fn failed(&mut self) -> bool {
+        self.tau *= 0.5;
+        self.cut = true;
+        self.tau < self.smallest() * (1.0 - 1e-12)
+    }
+
+    /// After a quiet relaxation step: loading resumes at τ₀/16.
+    pub fn restart(&mut self) {
+        self.tau = self.tau0 / 16.0;
     }
 }
 
@@ -610,13 +670,13 @@ fn last_reaction_force(world: &World) -> f64 {
         .unwrap_or(0.0)
 }
 
-/// An easy increment: at most `solver.easy_iterations` Newton iterations per damage round. The
-/// iterations that phases ended at a cycle would still have taken count too
+/// An easy increment: at most `per_round` Newton iterations per damage round. The iterations
+/// that phases ended at a cycle would still have taken count too
 /// ([`crate::systems::solve::CycleSavings`]): the step control is that of the full iteration.
-fn easy_increment(world: &World, case: &CaseConfig) -> bool {
+fn easy_increment(world: &World, per_round: usize) -> bool {
     let eq = world.resource::<Equilibrium>();
     let skipped = world.resource::<crate::systems::solve::CycleSavings>().attempt;
-    eq.iterations + skipped <= case.solver.easy_iterations * eq.rounds.max(1)
+    eq.iterations + skipped <= per_round * eq.rounds.max(1)
 }
 
 /// Books a converged dissipation-controlled step of size τ in [`PathFollowingStats`].
@@ -636,6 +696,39 @@ fn note_dissipation_step(world: &mut World, tau: f64, fell_back: bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The step-size rule of [`DissipationStepSize`] as documented: ×1.5 after an easy step,
+    /// ×0.5 on failure, no growth on the step right after a halving, the cap factor applied
+    /// always, the smallest step τ₀/64 after six halvings, the restart at τ₀/16. Exact (powers
+    /// of two and 1.5 in binary floating point).
+    #[test]
+    fn dissipation_step_size_follows_its_rule() {
+        let mut s = DissipationStepSize::new(1.0);
+        assert!(s.converged(true, f64::INFINITY));
+        assert_eq!(s.tau, 1.5);
+        assert!(!s.converged(false, f64::INFINITY));
+        assert_eq!(s.tau, 1.5);
+        assert!(!s.failed());
+        assert_eq!(s.tau, 0.75);
+        // Right after the halving an easy step keeps τ; the one after grows it.
+        assert!(!s.converged(true, f64::INFINITY));
+        assert_eq!(s.tau, 0.75);
+        assert!(s.converged(true, f64::INFINITY));
+        assert_eq!(s.tau, 1.125);
+        // The cap factor bounds the growth and may shrink τ on a hard step.
+        assert!(s.converged(true, 1.25));
+        assert_eq!(s.tau, 1.40625);
+        assert!(!s.converged(false, 0.5));
+        assert_eq!(s.tau, 0.703125);
+        let mut s = DissipationStepSize::new(1.0);
+        for _ in 0..6 {
+            assert!(!s.failed());
+        }
+        assert_eq!(s.tau, s.smallest());
+        assert!(s.failed());
+        s.restart();
+        assert_eq!(s.tau, 1.0 / 16.0);
+    }
 
     /// An element that ruptures and is then cut in the same attempt is intact again after the
     /// rollback (the saved integration state, taken after the rupture, must not bring the flags
