@@ -31,6 +31,7 @@ pub mod rerun_log;
 pub mod resources;
 pub mod run;
 pub mod solver;
+pub mod study;
 pub mod validate;
 
 #[path = "../systems/mod.rs"]

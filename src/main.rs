@@ -1,5 +1,5 @@
 //! `afem` command line: `afem run CASE.toml`, `afem check CASE.toml`, `afem validate OUT_DIR`,
-//! `afem compare OUT_DIR...`.
+//! `afem compare OUT_DIR...`, `afem study STUDY.toml`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -89,6 +89,17 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run a study: the case of STUDY.toml as each of its variants (overrides, as `run --set`),
+    /// `jobs` at a time, each into <out>/<variant>/; then writes study.csv and comparison.md
+    /// (the `compare` table, the first variant the reference). The whole study is validated
+    /// before any run starts.
+    Study {
+        /// Study file (TOML).
+        study: PathBuf,
+        /// Output folder (default out/<study name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a case and print mesh and dof counts, element size against cohesive-zone lengths.
     Check {
         /// Case file (TOML).
@@ -143,6 +154,63 @@ fn main() -> ExitCode {
                 }
             }
             ExitCode::SUCCESS
+        }
+        Command::Study { study, out } => {
+            let study = match afem::study::Study::load(&study) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("afem: invalid input: {e}");
+                    return ExitCode::from(EXIT_INPUT);
+                }
+            };
+            let exe = match std::env::current_exe() {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("afem: cannot find the afem executable for the runs: {e}");
+                    return ExitCode::from(EXIT_INPUT);
+                }
+            };
+            let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&study.config.name));
+            let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
+            let n = study.config.variants.len();
+            say!(
+                "study {}: {n} variants of {}, {} at a time, threads per run: {}",
+                study.config.name,
+                study.case_file.display(),
+                study.config.jobs,
+                study.threads_per_run()
+            );
+            let result = study.run(
+                &exe,
+                &out_dir,
+                |name, o| match o {
+                    None => say!("started {name}"),
+                    Some(o) => say!(
+                        "ended {name}: exit code {}, {} ({:.0} s)",
+                        o.exit_code.map(|c| c.to_string()).unwrap_or_else(|| "none".into()),
+                        o.termination.as_deref().unwrap_or("no summary"),
+                        o.wall_time_s
+                    ),
+                },
+                || afem::pipeline::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst),
+            );
+            match result {
+                Ok(outcomes) => {
+                    if let Ok(table) = std::fs::read_to_string(out_dir.join("comparison.md")) {
+                        say_raw!("{table}");
+                    }
+                    say!("wrote {}", out_dir.display());
+                    if outcomes.len() == n && outcomes.iter().all(|o| o.exit_code == Some(0)) {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(EXIT_STOPPED)
+                    }
+                }
+                Err(e) => {
+                    eprintln!("afem: cannot write the study's files in {}: {e}", out_dir.display());
+                    ExitCode::from(EXIT_STOPPED)
+                }
+            }
         }
         Command::Check { case } => {
             let case = match load(&case) {
