@@ -236,7 +236,7 @@ impl Termination {
 /// the constraint (the round's insertions changed the dissipation), and its rounds take a median
 /// of 6–12 iterations against 4.5–6 for the displacement steps of the same runs (main job and
 /// the parameter study's variants, `attempts.csv`): at the displacement steps' threshold almost no
-/// dissipation step grew τ, and a run that switched early crept at τ₀/10 for hundreds of steps.
+/// dissipation step grew τ, and a run that switched early crept at τ₀/10 or less for hundreds of steps.
 pub const DISSIPATION_EASY_FACTOR: usize = 2;
 
 /// Smallest pseudo-time step of relaxation, as a fraction of ΔU_min/U_max (ten halvings).
