@@ -823,6 +823,15 @@ fn read(path: &Path) -> Result<String, ConfigError> {
     })
 }
 
+/// What [`is_plain_name`] allows, as the error messages say it.
+pub const PLAIN_NAME: &str = "a non-empty name of letters, digits, '_' or '-'";
+
+/// A plain name (a case's `name`, a study's and its variants' names): non-empty, ASCII letters,
+/// digits, `_` and `-`, so a folder name on every system.
+pub fn is_plain_name(s: &str) -> bool {
+    !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-'))
+}
+
 impl CaseConfig {
     /// Reads, merges and validates a case file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -908,17 +917,8 @@ impl CaseConfig {
     /// Validates every value; called by `load`.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Check { file: &self.source };
-        if self.name.is_empty()
-            || !self
-                .name
-                .chars()
-                .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-')
-        {
-            return Err(c.invalid(
-                "name",
-                format!("{:?}", self.name),
-                "a non-empty name of letters, digits, '_' or '-'".into(),
-            ));
+        if !is_plain_name(&self.name) {
+            return Err(c.invalid("name", format!("{:?}", self.name), PLAIN_NAME.into()));
         }
         for (name, m) in &self.materials {
             c.material(name, m)?;

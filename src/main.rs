@@ -195,8 +195,8 @@ fn main() -> ExitCode {
                 || afem::pipeline::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst),
             );
             match result {
-                Ok(outcomes) => {
-                    if let Ok(table) = std::fs::read_to_string(out_dir.join("comparison.md")) {
+                Ok((outcomes, table)) => {
+                    if let Some(table) = table {
                         say_raw!("{table}");
                     }
                     say!("wrote {}", out_dir.display());

@@ -32,7 +32,7 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use crate::config::{CaseConfig, ConfigError};
+use crate::config::{is_plain_name, CaseConfig, ConfigError, PLAIN_NAME};
 
 /// One variant of a study: a name (its run's folder and case name) and its overrides.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -130,12 +130,6 @@ pub struct VariantOutcome {
     pub wall_time_s: f64,
 }
 
-/// A plain name, as a case's `name`: non-empty, letters, digits, `_` and `-` (a folder name
-/// on every system).
-fn plain_name(s: &str) -> bool {
-    !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-'))
-}
-
 impl Study {
     /// Reads and validates the study in `path`: its fields, its case and every variant's case.
     pub fn load(path: &Path) -> Result<Study, StudyError> {
@@ -159,9 +153,8 @@ impl Study {
                 allowed: allowed.to_string(),
             })
         };
-        const NAME: &str = "a non-empty name of letters, digits, '_' or '-'";
-        if !plain_name(&config.name) {
-            return Err(invalid("name".into(), format!("{:?}", config.name), NAME));
+        if !is_plain_name(&config.name) {
+            return Err(invalid("name".into(), format!("{:?}", config.name), PLAIN_NAME));
         }
         if !(1..=64).contains(&config.jobs) {
             return Err(invalid("jobs".into(), config.jobs.to_string(), "1 to 64"));
@@ -179,8 +172,12 @@ impl Study {
             ));
         }
         for (i, v) in config.variants.iter().enumerate() {
-            if !plain_name(&v.name) {
-                return Err(invalid(format!("variants[{i}].name"), format!("{:?}", v.name), NAME));
+            if !is_plain_name(&v.name) {
+                return Err(invalid(
+                    format!("variants[{i}].name"),
+                    format!("{:?}", v.name),
+                    PLAIN_NAME,
+                ));
             }
             if config.variants[..i].iter().any(|w| w.name == v.name) {
                 return Err(invalid(
@@ -224,7 +221,8 @@ impl Study {
 
     /// Runs every variant with the `afem` executable `exe` into `out_dir/<variant>/`, `jobs` at
     /// a time in the order of the file, then writes `study.csv` and `comparison.md` into
-    /// `out_dir`. `report` sees each variant as it starts (None) and ends (Some). No variant
+    /// `out_dir`, and returns the outcomes with the comparison table (None if no variant wrote
+    /// a summary). `report` sees each variant as it starts (None) and ends (Some). No variant
     /// starts once `stop` returns true (a Ctrl-C: the running ones receive it themselves).
     pub fn run(
         &self,
@@ -232,7 +230,7 @@ impl Study {
         out_dir: &Path,
         report: impl Fn(&str, Option<&VariantOutcome>) + Sync,
         stop: impl Fn() -> bool + Sync,
-    ) -> std::io::Result<Vec<VariantOutcome>> {
+    ) -> std::io::Result<(Vec<VariantOutcome>, Option<String>)> {
         std::fs::create_dir_all(out_dir)?;
         let n = self.config.variants.len();
         let next = AtomicUsize::new(0);
@@ -269,10 +267,11 @@ impl Study {
             .iter()
             .filter_map(|o| crate::compare::read_run(&o.dir).ok())
             .collect();
-        if !runs.is_empty() {
-            std::fs::write(out_dir.join("comparison.md"), crate::compare::markdown(&runs))?;
+        let table = (!runs.is_empty()).then(|| crate::compare::markdown(&runs));
+        if let Some(t) = &table {
+            std::fs::write(out_dir.join("comparison.md"), t)?;
         }
-        Ok(outcomes)
+        Ok((outcomes, table))
     }
 
     /// One variant as an `afem run` process; its console output goes to `<variant>.log`.
