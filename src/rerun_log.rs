@@ -11,8 +11,12 @@
 //! * `interfaces/<k>/damage` — each interface's damage map, colour by the element-mean failure
 //!   index D (grey = intact, yellow → red = process zone, black = failed);
 //! * `curves/*` — time series (nominal stress, displacements, energies, delaminated area);
-//! * `curves/stress_displacement` — the nominal stress–gauge displacement curve as a 2-D line;
+//! * `curves/stress_displacement` — the nominal stress–gauge displacement curve as a 2-D plot
+//!   (scaled into a fixed frame, y up), with its axes, ticks and labels below it;
 //! * `log` — one text line per increment.
+//!
+//! The recording carries its blueprint (the viewer's layout, [`blueprint_messages`]): every 3-D
+//! view looks straight down on its maps, so they open flat and framed.
 
 use bevy_ecs::prelude::*;
 use rerun::{RecordingStream, RecordingStreamBuilder};
@@ -35,53 +39,321 @@ pub struct RerunSink {
     pub static_done: std::collections::BTreeSet<String>,
 }
 
-/// The layout: a large 3-D view (seen from above) of the plies' meshes, colour maps, cracks and
-/// interface damage; beside it the stress–displacement curve, time series of the crack and
-/// delamination measures and of the energy ledger, and the text log.
-fn blueprint() -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{
-        Blueprint, Horizontal, Spatial2DView, Spatial3DView, TextLogView, TimeSeriesView, Vertical,
-    };
-    Blueprint::new(
-        Horizontal::new([
-            Spatial3DView::new(
-                "plies: σx on the deformed mesh | ε11/εf | plastic shear | initiation f + cracks; interfaces: damage",
-            )
-            .with_origin("/")
-            .with_contents(["+ /plies/**", "+ /interfaces/**"])
-            .into(),
-            Vertical::new([
-                Spatial2DView::new("nominal stress (MPa) vs gauge displacement (mm)")
-                    .with_origin("/curves/stress_displacement")
-                    .into(),
-                TimeSeriesView::new("nominal stress (MPa)")
-                    .with_contents(["+ /curves/nominal_stress_mpa"])
-                    .into(),
-                TimeSeriesView::new("split length (mm), transverse cracks, delaminated area (mm²)")
-                    .with_contents([
-                        "+ /curves/split_length_mm",
-                        "+ /curves/transverse_cracks",
-                        "+ /curves/transverse_crack_density_per_mm",
-                        "+ /curves/delaminated_area_mm2",
-                        "+ /curves/fibre_ruptures",
-                    ])
-                    .into(),
-                TimeSeriesView::new("energy (mJ)")
-                    .with_contents([
-                        "+ /curves/external_work_mj",
-                        "+ /curves/stored_energy_mj",
-                        "+ /curves/dissipated_energy_mj",
-                        "+ /curves/plastic_energy_mj",
-                        "+ /curves/crack_energy_mj",
-                    ])
-                    .into(),
-                TextLogView::new("log").with_contents(["+ /log"]).into(),
-            ])
-            .with_row_shares([2.0, 1.0, 1.0, 1.0, 1.0])
-            .into(),
-        ])
-        .with_column_shares([3.0, 2.0]),
+/// Field of view (vertical, degrees) of the viewer's 3-D eye, which the framing of each view
+/// below assumes (the viewer's default for a 3-D view).
+const EYE_FOV_Y_DEG: f64 = 55.0;
+
+/// A fixed blueprint id (the layout is the same for every run, and the file stays reproducible).
+fn blueprint_uuid(k: u8) -> [u8; 16] {
+    [
+        0xaf, 0xe3, 0x00, 0x00, 0x00, 0x00, 0x40, 0x00, 0x80, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, k,
+    ]
+}
+
+/// The `view/…` or `container/…` path of blueprint item `k`.
+fn blueprint_path(kind: &str, k: u8) -> String {
+    let b = blueprint_uuid(k);
+    let hex: Vec<String> = b.iter().map(|x| format!("{x:02x}")).collect();
+    let h = hex.concat();
+    format!(
+        "{kind}/{}-{}-{}-{}-{}",
+        &h[0..8],
+        &h[8..12],
+        &h[12..16],
+        &h[16..20],
+        &h[20..32]
     )
+}
+
+/// Where a 3-D view's eye looks from: straight down on the rectangle `[x0, x1] × [y0, y1]` of the
+/// x–y plane, y up on the screen, far enough to frame it in a view of aspect (width / height)
+/// `aspect` with the field of view [`EYE_FOV_Y_DEG`] and a 25 % margin. Returns (eye position,
+/// look target).
+pub fn top_down_eye(x0: f64, x1: f64, y0: f64, y1: f64, aspect: f64) -> ([f32; 3], [f32; 3]) {
+    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let half_height = (0.5 * (y1 - y0)).max(0.5 * (x1 - x0) / aspect.max(1e-3));
+    let h = 1.25 * half_height / (0.5 * EYE_FOV_Y_DEG.to_radians()).tan();
+    ([cx as f32, cy as f32, h as f32], [cx as f32, cy as f32, 0.0])
+}
+
+/// The layout, written into the recording as its default blueprint. Left: tabs of 3-D views,
+/// each looking straight down on one set of maps (the cracks over the initiation index, σx on the
+/// deformed mesh, the fibre strain, the plastic shear strain; and all of them), and below them
+/// the interfaces' damage. Right: the stress–displacement plot, time series of the crack and
+/// delamination measures and of the energy ledger, and the text log. The Rust SDK's blueprint
+/// builder does not set a 3-D view's eye, so the blueprint store is logged here archetype by
+/// archetype, as the builder does, plus an `EyeControls3D` per 3-D view.
+fn blueprint_messages(
+    world: &World,
+) -> Result<
+    (
+        Vec<rerun::log::LogMsg>,
+        rerun::external::re_log_types::BlueprintActivationCommand,
+    ),
+    String,
+> {
+    let name = &world.resource::<Case>().0.name;
+    let (rec, storage) = RecordingStreamBuilder::new("afem")
+        .recording_id(format!("afem-{name}-blueprint"))
+        .blueprint()
+        .memory()
+        .map_err(|e| e.to_string())?;
+    rec.set_time_sequence("blueprint", 0);
+    log_blueprint(&rec, world).map_err(|e| e.to_string())?;
+    rec.flush_blocking().map_err(|e| format!("{e:?}"))?;
+    let msgs = storage.take();
+    let blueprint_id = msgs
+        .first()
+        .map(|m| m.store_id().clone())
+        .ok_or_else(|| "the blueprint stream wrote nothing".to_string())?;
+    Ok((
+        msgs,
+        rerun::external::re_log_types::BlueprintActivationCommand {
+            blueprint_id,
+            make_active: true,
+            make_default: true,
+        },
+    ))
+}
+
+/// Logs the blueprint archetypes of [`blueprint_messages`] into the blueprint stream `rec`.
+fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::RecordingStreamError> {
+    use rerun::external::re_sdk_types::blueprint::archetypes::{
+        ContainerBlueprint, EyeControls3D, ViewBlueprint, ViewContents, ViewportBlueprint,
+    };
+    use rerun::external::re_sdk_types::blueprint::components::{
+        ColumnShare, ContainerKind, IncludedContent, QueryExpression, RootContainer, RowShare, ViewClass,
+    };
+    use rerun::external::re_sdk_types::components::Name;
+    use rerun::external::re_sdk_types::datatypes::Uuid;
+
+    let case = &world.resource::<Case>().0;
+    let mesh = world.resource::<MeshGeometry>();
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for p in &mesh.mesh.nodes {
+        x0 = x0.min(p[0]);
+        x1 = x1.max(p[0]);
+        y0 = y0.min(p[1]);
+        y1 = y1.max(p[1]);
+    }
+    let width = mesh.modelled_width;
+    let shift = 1.15 * mesh.modelled_length;
+    let n = mesh.n_plies as f64;
+    // The plies' rows: ply k is shifted by −1.2·k·width (see `log_increment`).
+    let plies_y0 = y0 - 1.2 * width * (n - 1.0);
+    let angles: Vec<String> = case.plies.iter().map(|p| format!("{}°", p.angle_deg)).collect();
+    let order = format!("plies {} from the top", angles.join(", "));
+
+    let uuid = |k: u8| Uuid {
+        bytes: blueprint_uuid(k),
+    };
+
+    // The 3-D views: (title, column of the maps, or None for the interfaces' row).
+    let maps: [(String, Option<f64>); 6] = [
+        (format!("cracks over the initiation index f ({order})"), Some(3.0)),
+        (
+            format!("σx on the deformed mesh, ×{} ({order})", case.output.deformation_scale),
+            Some(0.0),
+        ),
+        (format!("fibre strain ε11/εf, black = ruptured ({order})"), Some(1.0)),
+        (format!("plastic shear strain, scaled to 0.02 ({order})"), Some(2.0)),
+        ("all maps".to_string(), None),
+        (
+            "interface damage D: yellow → red process zone, black delaminated".to_string(),
+            None,
+        ),
+    ];
+    for (k, (title, column)) in maps.iter().enumerate() {
+        let path = blueprint_path("view", k as u8);
+        rec.log(
+            format!("{path}/ViewContents"),
+            &ViewContents::new([
+                QueryExpression("+ /plies/**".into()),
+                QueryExpression("+ /interfaces/**".into()),
+            ]),
+        )?;
+        rec.log(
+            path.as_str(),
+            &ViewBlueprint::new(ViewClass("3D".into()))
+                .with_display_name(Name(title.as_str().into()))
+                .with_space_origin("/"),
+        )?;
+        let eye = match (k, column) {
+            (_, Some(c)) => Some(top_down_eye(c * shift + x0, c * shift + x1, plies_y0, y1, 1.5)),
+            // The interfaces' row, below the plies.
+            (5, None) => {
+                let iy0 = y0 - 1.2 * width * (2.0 * n - 2.0);
+                Some(top_down_eye(x0, x1, iy0, y1 - 1.2 * width * n, 3.0))
+            }
+            _ => Some(top_down_eye(
+                x0,
+                3.0 * shift + x1,
+                y0 - 1.2 * width * (2.0 * n - 2.0),
+                y1,
+                1.5,
+            )),
+        };
+        if let Some((position, target)) = eye {
+            rec.log(
+                format!("{path}/EyeControls3D"),
+                &EyeControls3D::new()
+                    .with_position(position)
+                    .with_look_target(target)
+                    .with_eye_up([0.0f32, 1.0, 0.0]),
+            )?;
+        }
+    }
+    // The plot and the time series.
+    let series: [(&str, &str, &[&str]); 5] = [
+        (
+            "2D",
+            "nominal stress (MPa) against gauge displacement (mm)",
+            &["+ $origin/**"],
+        ),
+        ("TimeSeries", "nominal stress (MPa)", &["+ /curves/nominal_stress_mpa"]),
+        (
+            "TimeSeries",
+            "split length (mm), transverse cracks, delaminated area (mm²), fibre ruptures",
+            &[
+                "+ /curves/split_length_mm",
+                "+ /curves/transverse_cracks",
+                "+ /curves/transverse_crack_density_per_mm",
+                "+ /curves/delaminated_area_mm2",
+                "+ /curves/fibre_ruptures",
+            ],
+        ),
+        (
+            "TimeSeries",
+            "energy (mJ)",
+            &[
+                "+ /curves/external_work_mj",
+                "+ /curves/stored_energy_mj",
+                "+ /curves/dissipated_energy_mj",
+                "+ /curves/plastic_energy_mj",
+                "+ /curves/crack_energy_mj",
+            ],
+        ),
+        ("TextLog", "log", &["+ /log"]),
+    ];
+    for (j, (class, title, contents)) in series.iter().enumerate() {
+        let path = blueprint_path("view", 10 + j as u8);
+        rec.log(
+            format!("{path}/ViewContents"),
+            &ViewContents::new(contents.iter().map(|q| QueryExpression((*q).into()))),
+        )?;
+        let origin = if j == 0 { "/curves/stress_displacement" } else { "/" };
+        rec.log(
+            path.as_str(),
+            &ViewBlueprint::new(ViewClass((*class).into()))
+                .with_display_name(Name((*title).into()))
+                .with_space_origin(origin),
+        )?;
+    }
+    // Containers: 20 the tabs of maps, 21 the left column, 22 the right column, 23 the root.
+    let content = |paths: Vec<String>| paths.into_iter().map(|p| IncludedContent(p.into())).collect::<Vec<_>>();
+    rec.log(
+        blueprint_path("container", 20),
+        &ContainerBlueprint::new(ContainerKind::Tabs)
+            .with_contents(content((0..5).map(|k| blueprint_path("view", k)).collect())),
+    )?;
+    rec.log(
+        blueprint_path("container", 21),
+        &ContainerBlueprint::new(ContainerKind::Vertical)
+            .with_contents(content(vec![
+                blueprint_path("container", 20),
+                blueprint_path("view", 5),
+            ]))
+            .with_row_shares([RowShare(2.0.into()), RowShare(1.0.into())]),
+    )?;
+    rec.log(
+        blueprint_path("container", 22),
+        &ContainerBlueprint::new(ContainerKind::Vertical)
+            .with_contents(content((10..15).map(|k| blueprint_path("view", k)).collect()))
+            .with_row_shares([2.0f32, 1.0, 1.0, 1.0, 1.0].map(|s| RowShare(s.into()))),
+    )?;
+    rec.log(
+        blueprint_path("container", 23),
+        &ContainerBlueprint::new(ContainerKind::Horizontal)
+            .with_contents(content(vec![
+                blueprint_path("container", 21),
+                blueprint_path("container", 22),
+            ]))
+            .with_col_shares([ColumnShare(3.0.into()), ColumnShare(2.0.into())]),
+    )?;
+    rec.log(
+        "viewport",
+        &ViewportBlueprint::new().with_root_container(RootContainer(uuid(23))),
+    )?;
+    Ok(())
+}
+
+/// Width and height of the stress–displacement plot in the 2-D view's units.
+const PLOT_SIZE: [f64; 2] = [150.0, 100.0];
+
+/// Axis range and tick step for data up to `max`: the step of about `n` ticks
+/// ([`crate::plot::tick_step`]) and the first tick at or above `max`.
+fn axis_range(max: f64, n: usize) -> (f64, f64) {
+    let max = if max > 0.0 && max.is_finite() { max } else { 1.0 };
+    let step = crate::plot::tick_step(max, n);
+    (step * (max / step).ceil().max(1.0), step)
+}
+
+/// The stress–displacement curve (points `(gauge displacement mm, nominal stress MPa)`) as a
+/// plot in the 2-D view: the curve at `curves/stress_displacement`, axes with ticks and their
+/// labels below it. A 2-D view keeps the aspect ratio of its units and points y down, so the
+/// data are mapped into a [`PLOT_SIZE`] frame with y up (mm against MPa would draw a vertical
+/// line); the axes are re-scaled to the data at every increment.
+fn log_curve_plot(rec: &RecordingStream, curve: &[[f32; 2]]) {
+    let umax = curve.iter().map(|p| p[0] as f64).fold(0.0, f64::max);
+    let smax = curve.iter().map(|p| p[1] as f64).fold(0.0, f64::max);
+    let (xr, xs) = axis_range(umax, 4);
+    let (yr, ys) = axis_range(smax, 5);
+    let [w, h] = PLOT_SIZE;
+    let at = |u: f64, s: f64| [(w * u / xr) as f32, (-h * s / yr) as f32];
+    let pts: Vec<[f32; 2]> = curve.iter().map(|p| at(p[0] as f64, p[1] as f64)).collect();
+    let _ = rec.log(
+        "curves/stress_displacement",
+        &rerun::LineStrips2D::new([pts])
+            .with_colors([[130u8, 80, 220, 255]])
+            .with_radii([0.4f32]),
+    );
+    let tick = 0.015 * h;
+    let mut strips = vec![vec![at(0.0, yr), at(0.0, 0.0), at(xr, 0.0)]];
+    let (mut pos, mut labels) = (Vec::new(), Vec::new());
+    let nx = (xr / xs).round() as usize;
+    for i in 0..=nx {
+        let u = i as f64 * xs;
+        let [x, _] = at(u, 0.0);
+        strips.push(vec![[x, 0.0], [x, tick as f32]]);
+        pos.push([x, (3.0 * tick) as f32]);
+        labels.push(format!("{}", (u * 1e6).round() / 1e6));
+    }
+    let ny = (yr / ys).round() as usize;
+    for i in 0..=ny {
+        let s = i as f64 * ys;
+        let [_, y] = at(0.0, s);
+        strips.push(vec![[0.0, y], [-tick as f32, y]]);
+        pos.push([(-6.0 * tick) as f32, y]);
+        labels.push(format!("{}", (s * 1e6).round() / 1e6));
+    }
+    pos.push([(0.5 * w) as f32, (7.0 * tick) as f32]);
+    labels.push("gauge displacement (mm)".to_string());
+    pos.push([(0.12 * w) as f32, (-1.12 * h) as f32]);
+    labels.push("nominal stress (MPa)".to_string());
+    let _ = rec.log(
+        "curves/stress_displacement/axes",
+        &rerun::LineStrips2D::new(strips)
+            .with_colors([[200u8, 200, 200, 255]])
+            .with_radii([0.15f32]),
+    );
+    let _ = rec.log(
+        "curves/stress_displacement/labels",
+        &rerun::Points2D::new(pos)
+            .with_labels(labels)
+            .with_radii([0.01f32])
+            .with_colors([[200u8, 200, 200, 255]])
+            .with_show_labels(true),
+    );
 }
 
 fn triangles(n_elem: usize) -> Vec<[u32; 3]> {
@@ -120,9 +392,10 @@ impl RerunSink {
         let case = &world.resource::<Case>().0;
         let rec = RecordingStreamBuilder::new("afem")
             .recording_id(format!("afem-{}", case.name))
-            .with_blueprint(blueprint())
             .save(path)
             .map_err(|e| e.to_string())?;
+        let (blueprint, activation) = blueprint_messages(world).map_err(|e| e.to_string())?;
+        rec.send_blueprint(blueprint, activation);
         rec.set_log_time_enabled(false);
         let sink = Self {
             rec,
@@ -345,10 +618,7 @@ pub fn log_increment(world: &mut World) {
     }
     sink.curve
         .push([m.gauge_displacement_mm as f32, m.nominal_stress_mpa as f32]);
-    let _ = sink.rec.log(
-        "curves/stress_displacement",
-        &rerun::LineStrips2D::new([sink.curve.clone()]),
-    );
+    log_curve_plot(&sink.rec, &sink.curve);
     let _ = sink.rec.log(
         "log",
         &rerun::TextLog::new(format!(

@@ -6,7 +6,8 @@
 //! The cross-ply strip (coarse mesh, 2 increments) is run with the recording on; the `.rrd` is
 //! then decoded in Rust (`re_log_encoding::DecoderApp`, `Chunk::from_arrow_msg`) and must contain
 //! those entity paths, with the temporal ones on the `increment` timeline holding exactly the
-//! increments 1 and 2. Exact (set membership); no numeric tolerance.
+//! increments 1 and 2; its blueprint must give each of the six 3-D views an eye straight above
+//! the model's plane. Exact (set membership); no numeric tolerance.
 #![cfg(feature = "rerun")]
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -105,6 +106,43 @@ fn recording_has_the_documented_entities_and_timeline() {
             e.components
         );
     }
+    // The blueprint (src/rerun_log.rs, `blueprint_messages`): six 3-D views of the maps, each
+    // with its eye straight above the x–y plane (position and look target at the same x, y),
+    // and a root container for the viewport.
+    let eyes: Vec<&String> = entities.keys().filter(|p| p.ends_with("/EyeControls3D")).collect();
+    assert_eq!(eyes.len(), 6, "3-D views with an eye: {eyes:?}");
+    for p in &eyes {
+        let c = &entities[*p].components;
+        for field in [
+            "EyeControls3D:position",
+            "EyeControls3D:look_target",
+            "EyeControls3D:eye_up",
+        ] {
+            assert!(c.contains(field), "{p} has no {field}: {c:?}");
+        }
+    }
+    assert!(
+        entities
+            .get("/viewport")
+            .is_some_and(|e| e.components.iter().any(|c| c.contains("root_container"))),
+        "the blueprint has no viewport root container"
+    );
+    for (path, component) in [
+        ("/curves/stress_displacement/axes", "LineStrips2D:strips"),
+        ("/curves/stress_displacement/labels", "Points2D:labels"),
+    ] {
+        assert!(
+            entities.get(path).is_some_and(|e| e.components.contains(component)),
+            "the plot has no {path} ({component})"
+        );
+    }
+    let (position, target) = afem::rerun_log::top_down_eye(0.0, 50.0, -12.0, 10.0, 1.5);
+    assert_eq!(
+        [position[0], position[1]],
+        [target[0], target[1]],
+        "the eye is straight above"
+    );
+    assert!(position[2] > 0.0 && target[2] == 0.0);
     assert!(
         !entities.contains_key("/plies/2/mesh"),
         "a two-ply case logged a third ply"
