@@ -148,29 +148,48 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
         bytes: blueprint_uuid(k),
     };
 
-    // The 3-D views: (title, column of the maps, or None for the interfaces' row).
-    let maps: [(String, Option<f64>); 6] = [
-        (format!("cracks over the initiation index f ({order})"), Some(3.0)),
+    // The 3-D views: (title, column of the maps or None, the entities of each ply it shows, or
+    // every entity when empty; the interfaces' view shows /interfaces/**).
+    let maps: [(String, Option<f64>, &[&str]); 6] = [
+        (
+            format!("cracks over the initiation index f ({order})"),
+            Some(3.0),
+            &["initiation_index", "cracks"],
+        ),
         (
             format!("σx on the deformed mesh, ×{} ({order})", case.output.deformation_scale),
             Some(0.0),
+            &["mesh"],
         ),
-        (format!("fibre strain ε11/εf, black = ruptured ({order})"), Some(1.0)),
-        (format!("plastic shear strain, scaled to 0.02 ({order})"), Some(2.0)),
-        ("all maps".to_string(), None),
+        (
+            format!("fibre strain ε11/εf, black = ruptured ({order})"),
+            Some(1.0),
+            &["fibre_strain"],
+        ),
+        (
+            format!("plastic shear strain, scaled to 0.02 ({order})"),
+            Some(2.0),
+            &["plastic_shear"],
+        ),
+        ("all maps".to_string(), None, &[]),
         (
             "interface damage D: yellow → red process zone, black delaminated".to_string(),
             None,
+            &[],
         ),
     ];
-    for (k, (title, column)) in maps.iter().enumerate() {
+    for (k, (title, column, shown)) in maps.iter().enumerate() {
         let path = blueprint_path("view", k as u8);
+        let queries: Vec<String> = match (k, shown.is_empty()) {
+            (5, _) => vec!["+ /interfaces/**".to_string()],
+            (_, true) => vec!["+ /plies/**".to_string(), "+ /interfaces/**".to_string()],
+            (_, false) => (0..mesh.n_plies)
+                .flat_map(|p| shown.iter().map(move |e| format!("+ /plies/{p}/{e}")))
+                .collect(),
+        };
         rec.log(
             format!("{path}/ViewContents"),
-            &ViewContents::new([
-                QueryExpression("+ /plies/**".into()),
-                QueryExpression("+ /interfaces/**".into()),
-            ]),
+            &ViewContents::new(queries.into_iter().map(|q| QueryExpression(q.into()))),
         )?;
         rec.log(
             path.as_str(),
@@ -299,10 +318,10 @@ fn axis_range(max: f64, n: usize) -> (f64, f64) {
 }
 
 /// The stress–displacement curve (points `(gauge displacement mm, nominal stress MPa)`) as a
-/// plot in the 2-D view: the curve at `curves/stress_displacement`, axes with ticks and their
-/// labels below it. A 2-D view keeps the aspect ratio of its units and points y down, so the
-/// data are mapped into a [`PLOT_SIZE`] frame with y up (mm against MPa would draw a vertical
-/// line); the axes are re-scaled to the data at every increment.
+/// plot in the 2-D view (whose title names the axes): the curve at `curves/stress_displacement`,
+/// axes with ticks and their labels below it. A 2-D view keeps the aspect ratio of its units
+/// and points y down, so the data are mapped into a [`PLOT_SIZE`] frame with y up (mm against
+/// MPa would draw a vertical line); the axes are re-scaled to the data at every increment.
 fn log_curve_plot(rec: &RecordingStream, curve: &[[f32; 2]]) {
     let umax = curve.iter().map(|p| p[0] as f64).fold(0.0, f64::max);
     let smax = curve.iter().map(|p| p[1] as f64).fold(0.0, f64::max);
@@ -336,10 +355,6 @@ fn log_curve_plot(rec: &RecordingStream, curve: &[[f32; 2]]) {
         pos.push([(-6.0 * tick) as f32, y]);
         labels.push(format!("{}", (s * 1e6).round() / 1e6));
     }
-    pos.push([(0.5 * w) as f32, (7.0 * tick) as f32]);
-    labels.push("gauge displacement (mm)".to_string());
-    pos.push([(0.12 * w) as f32, (-1.12 * h) as f32]);
-    labels.push("nominal stress (MPa)".to_string());
     let _ = rec.log(
         "curves/stress_displacement/axes",
         &rerun::LineStrips2D::new(strips)
