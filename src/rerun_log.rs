@@ -80,7 +80,8 @@ pub fn top_down_eye(x0: f64, x1: f64, y0: f64, y1: f64, aspect: f64) -> ([f32; 3
 /// each looking straight down on one set of maps (the cracks over the initiation index, σx on the
 /// deformed mesh, the fibre strain, the plastic shear strain; and all of them), and below them
 /// the interfaces' damage. Right: the stress–displacement plot, time series of the crack and
-/// delamination measures and of the energy ledger, and the text log. The Rust SDK's blueprint
+/// delamination measures and of the energy ledger, and the text log; the time panel on the
+/// `increment` timeline, following the latest increment. The Rust SDK's blueprint
 /// builder does not set a 3-D view's eye, so the blueprint store is logged here archetype by
 /// archetype, as the builder does, plus an `EyeControls3D` per 3-D view.
 fn blueprint_messages(
@@ -119,10 +120,11 @@ fn blueprint_messages(
 /// Logs the blueprint archetypes of [`blueprint_messages`] into the blueprint stream `rec`.
 fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::RecordingStreamError> {
     use rerun::external::re_sdk_types::blueprint::archetypes::{
-        ContainerBlueprint, EyeControls3D, ViewBlueprint, ViewContents, ViewportBlueprint,
+        ContainerBlueprint, EyeControls3D, TimePanelBlueprint, ViewBlueprint, ViewContents, ViewportBlueprint,
     };
     use rerun::external::re_sdk_types::blueprint::components::{
-        ColumnShare, ContainerKind, IncludedContent, QueryExpression, RootContainer, RowShare, ViewClass,
+        ColumnShare, ContainerKind, IncludedContent, PlayState, QueryExpression, RootContainer, RowShare, TimelineName,
+        ViewClass,
     };
     use rerun::external::re_sdk_types::components::Name;
     use rerun::external::re_sdk_types::datatypes::Uuid;
@@ -302,6 +304,14 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
     rec.log(
         "viewport",
         &ViewportBlueprint::new().with_root_container(RootContainer(uuid(23))),
+    )?;
+    // The time panel on the `increment` timeline, following the latest increment: a finished
+    // run opens at its last state, a running one follows it.
+    rec.log(
+        "time_panel",
+        &TimePanelBlueprint::new()
+            .with_timeline(TimelineName("increment".into()))
+            .with_play_state(PlayState::Following),
     )?;
     Ok(())
 }

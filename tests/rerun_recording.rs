@@ -108,7 +108,7 @@ fn recording_has_the_documented_entities_and_timeline() {
     }
     // The blueprint (src/rerun_log.rs, `blueprint_messages`): six 3-D views of the maps, each
     // with its eye straight above the x–y plane (position and look target at the same x, y),
-    // and a root container for the viewport.
+    // a root container for the viewport, and the time panel's play state (following).
     let eyes: Vec<&String> = entities.keys().filter(|p| p.ends_with("/EyeControls3D")).collect();
     assert_eq!(eyes.len(), 6, "3-D views with an eye: {eyes:?}");
     for p in &eyes {
@@ -126,6 +126,12 @@ fn recording_has_the_documented_entities_and_timeline() {
             .get("/viewport")
             .is_some_and(|e| e.components.iter().any(|c| c.contains("root_container"))),
         "the blueprint has no viewport root container"
+    );
+    assert!(
+        entities
+            .get("/time_panel")
+            .is_some_and(|e| e.components.iter().any(|c| c.contains("play_state"))),
+        "the blueprint's time panel has no play state"
     );
     for (path, component) in [
         ("/curves/stress_displacement/axes", "LineStrips2D:strips"),
