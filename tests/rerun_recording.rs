@@ -7,7 +7,7 @@
 //! then decoded in Rust (`re_log_encoding::DecoderApp`, `Chunk::from_arrow_msg`) and must contain
 //! those entity paths, with the temporal ones on the `increment` timeline holding exactly the
 //! increments 1 and 2; its blueprint must give each of the six 3-D views an eye straight above
-//! the model's plane. Exact (set membership); no numeric tolerance.
+//! the model's plane and set the time panel's play state. Exact (set membership); no numeric tolerance.
 #![cfg(feature = "rerun")]
 
 use std::collections::{BTreeMap, BTreeSet};
