@@ -2,7 +2,7 @@
 //!
 //! * `plies/<k>/mesh` — each ply's deformed mesh (displacements × `output.deformation_scale`),
 //!   one colour per element (σx, blue = compression, red = tension, scaled to the ply's max |σx|);
-//!   plies are laid side by side in y (ply k shifted by −k·1.2·width);
+//!   plies are laid side by side in y (ply k shifted by −k·1.2·width, `ROW_PITCH`);
 //! * `plies/<k>/fibre_strain`, `plies/<k>/plastic_shear`, `plies/<k>/initiation_index` — colour
 //!   maps on the undeformed mesh, to the right of the deformed one (ε11/εf diverging, black =
 //!   ruptured; plastic shear strain scaled to 0.02; initiation index f, black where f ≥ 1);
@@ -38,6 +38,13 @@ pub struct RerunSink {
     /// Mesh entities whose static geometry is logged.
     pub static_done: std::collections::BTreeSet<String>,
 }
+
+/// Row pitch of the maps in the 3-D scene, in model widths: ply k's row is shifted by
+/// −k · `ROW_PITCH` · width, and interface k's by −(n_plies + k) · `ROW_PITCH` · width.
+const ROW_PITCH: f64 = 1.2;
+/// Column pitch of the maps, in model lengths: the deformed mesh at 0, the fibre strain, plastic
+/// shear and initiation-index maps at 1, 2 and 3 pitches to its right.
+const COLUMN_PITCH: f64 = 1.15;
 
 /// Field of view (vertical, degrees) of the viewer's 3-D eye, which the framing of each view
 /// below assumes (the viewer's default for a 3-D view).
@@ -119,14 +126,8 @@ fn blueprint_messages(
 
 /// Logs the blueprint archetypes of [`blueprint_messages`] into the blueprint stream `rec`.
 fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::RecordingStreamError> {
-    use rerun::external::re_sdk_types::blueprint::archetypes::{
-        ContainerBlueprint, EyeControls3D, TimePanelBlueprint, ViewBlueprint, ViewContents, ViewportBlueprint,
-    };
-    use rerun::external::re_sdk_types::blueprint::components::{
-        ColumnShare, ContainerKind, IncludedContent, PlayState, QueryExpression, RootContainer, RowShare, TimelineName,
-        ViewClass,
-    };
-    use rerun::external::re_sdk_types::components::Name;
+    use rerun::external::re_sdk_types::blueprint::archetypes::{EyeControls3D, TimePanelBlueprint, ViewportBlueprint};
+    use rerun::external::re_sdk_types::blueprint::components::{ContainerKind, PlayState, RootContainer, TimelineName};
     use rerun::external::re_sdk_types::datatypes::Uuid;
 
     let case = &world.resource::<Case>().0;
@@ -139,10 +140,12 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
         y1 = y1.max(p[1]);
     }
     let width = mesh.modelled_width;
-    let shift = 1.15 * mesh.modelled_length;
+    let shift = COLUMN_PITCH * mesh.modelled_length;
     let n = mesh.n_plies as f64;
-    // The plies' rows: ply k is shifted by −1.2·k·width (see `log_increment`).
-    let plies_y0 = y0 - 1.2 * width * (n - 1.0);
+    let row = ROW_PITCH * width;
+    // The rows of the plies (0 … n − 1) and of the interfaces (n … 2n − 2), downwards.
+    let plies_y0 = y0 - row * (n - 1.0);
+    let interfaces = (y0 - row * (2.0 * n - 2.0), y1 - row * n);
     let angles: Vec<String> = case.plies.iter().map(|p| format!("{}°", p.angle_deg)).collect();
     let order = format!("plies {} from the top", angles.join(", "));
 
@@ -189,40 +192,19 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
                 .flat_map(|p| shown.iter().map(move |e| format!("+ /plies/{p}/{e}")))
                 .collect(),
         };
-        rec.log(
-            format!("{path}/ViewContents"),
-            &ViewContents::new(queries.into_iter().map(|q| QueryExpression(q.into()))),
-        )?;
-        rec.log(
-            path.as_str(),
-            &ViewBlueprint::new(ViewClass("3D".into()))
-                .with_display_name(Name(title.as_str().into()))
-                .with_space_origin("/"),
-        )?;
-        let eye = match (k, column) {
-            (_, Some(c)) => Some(top_down_eye(c * shift + x0, c * shift + x1, plies_y0, y1, 1.5)),
-            // The interfaces' row, below the plies.
-            (5, None) => {
-                let iy0 = y0 - 1.2 * width * (2.0 * n - 2.0);
-                Some(top_down_eye(x0, x1, iy0, y1 - 1.2 * width * n, 3.0))
-            }
-            _ => Some(top_down_eye(
-                x0,
-                3.0 * shift + x1,
-                y0 - 1.2 * width * (2.0 * n - 2.0),
-                y1,
-                1.5,
-            )),
+        log_view(rec, &path, "3D", title, "/", queries)?;
+        let (position, target) = match column {
+            Some(c) => top_down_eye(c * shift + x0, c * shift + x1, plies_y0, y1, 1.5),
+            None if k == 5 => top_down_eye(x0, x1, interfaces.0, interfaces.1, 3.0),
+            None => top_down_eye(x0, 3.0 * shift + x1, interfaces.0, y1, 1.5),
         };
-        if let Some((position, target)) = eye {
-            rec.log(
-                format!("{path}/EyeControls3D"),
-                &EyeControls3D::new()
-                    .with_position(position)
-                    .with_look_target(target)
-                    .with_eye_up([0.0f32, 1.0, 0.0]),
-            )?;
-        }
+        rec.log(
+            format!("{path}/EyeControls3D"),
+            &EyeControls3D::new()
+                .with_position(position)
+                .with_look_target(target)
+                .with_eye_up([0.0f32, 1.0, 0.0]),
+        )?;
     }
     // The plot and the time series.
     let series: [(&str, &str, &[&str]); 5] = [
@@ -257,50 +239,38 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
         ("TextLog", "log", &["+ /log"]),
     ];
     for (j, (class, title, contents)) in series.iter().enumerate() {
-        let path = blueprint_path("view", 10 + j as u8);
-        rec.log(
-            format!("{path}/ViewContents"),
-            &ViewContents::new(contents.iter().map(|q| QueryExpression((*q).into()))),
-        )?;
         let origin = if j == 0 { "/curves/stress_displacement" } else { "/" };
-        rec.log(
-            path.as_str(),
-            &ViewBlueprint::new(ViewClass((*class).into()))
-                .with_display_name(Name((*title).into()))
-                .with_space_origin(origin),
+        let queries = contents.iter().map(|q| q.to_string());
+        log_view(
+            rec,
+            &blueprint_path("view", 10 + j as u8),
+            class,
+            title,
+            origin,
+            queries,
         )?;
     }
     // Containers: 20 the tabs of maps, 21 the left column, 22 the right column, 23 the root.
-    let content = |paths: Vec<String>| paths.into_iter().map(|p| IncludedContent(p.into())).collect::<Vec<_>>();
-    rec.log(
-        blueprint_path("container", 20),
-        &ContainerBlueprint::new(ContainerKind::Tabs)
-            .with_contents(content((0..5).map(|k| blueprint_path("view", k)).collect())),
+    let views = |r: std::ops::Range<u8>| r.map(|k| blueprint_path("view", k)).collect::<Vec<_>>();
+    let c = |k: u8| blueprint_path("container", k);
+    log_container(rec, 20, ContainerKind::Tabs, views(0..5), &[], &[])?;
+    log_container(
+        rec,
+        21,
+        ContainerKind::Vertical,
+        vec![c(20), blueprint_path("view", 5)],
+        &[2.0, 1.0],
+        &[],
     )?;
-    rec.log(
-        blueprint_path("container", 21),
-        &ContainerBlueprint::new(ContainerKind::Vertical)
-            .with_contents(content(vec![
-                blueprint_path("container", 20),
-                blueprint_path("view", 5),
-            ]))
-            .with_row_shares([RowShare(2.0.into()), RowShare(1.0.into())]),
+    log_container(
+        rec,
+        22,
+        ContainerKind::Vertical,
+        views(10..15),
+        &[2.0, 1.0, 1.0, 1.0, 1.0],
+        &[],
     )?;
-    rec.log(
-        blueprint_path("container", 22),
-        &ContainerBlueprint::new(ContainerKind::Vertical)
-            .with_contents(content((10..15).map(|k| blueprint_path("view", k)).collect()))
-            .with_row_shares([2.0f32, 1.0, 1.0, 1.0, 1.0].map(|s| RowShare(s.into()))),
-    )?;
-    rec.log(
-        blueprint_path("container", 23),
-        &ContainerBlueprint::new(ContainerKind::Horizontal)
-            .with_contents(content(vec![
-                blueprint_path("container", 21),
-                blueprint_path("container", 22),
-            ]))
-            .with_col_shares([ColumnShare(3.0.into()), ColumnShare(2.0.into())]),
-    )?;
+    log_container(rec, 23, ContainerKind::Horizontal, vec![c(21), c(22)], &[], &[3.0, 2.0])?;
     rec.log(
         "viewport",
         &ViewportBlueprint::new().with_root_container(RootContainer(uuid(23))),
@@ -314,6 +284,53 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
             .with_play_state(PlayState::Following),
     )?;
     Ok(())
+}
+
+/// Logs a view's blueprint entries: its contents (entity queries) and its class, title and
+/// origin, at `path` (`view/<id>`).
+fn log_view(
+    rec: &RecordingStream,
+    path: &str,
+    class: &str,
+    title: &str,
+    origin: &str,
+    queries: impl IntoIterator<Item = String>,
+) -> Result<(), rerun::RecordingStreamError> {
+    use rerun::external::re_sdk_types::blueprint::archetypes::{ViewBlueprint, ViewContents};
+    use rerun::external::re_sdk_types::blueprint::components::{QueryExpression, ViewClass};
+    use rerun::external::re_sdk_types::components::Name;
+    rec.log(
+        format!("{path}/ViewContents"),
+        &ViewContents::new(queries.into_iter().map(|q| QueryExpression(q.into()))),
+    )?;
+    rec.log(
+        path,
+        &ViewBlueprint::new(ViewClass(class.into()))
+            .with_display_name(Name(title.into()))
+            .with_space_origin(origin),
+    )
+}
+
+/// Logs container `k` of the blueprint (`container/<id>`): its kind, its children's blueprint
+/// paths and, when not empty, its row and column shares.
+fn log_container(
+    rec: &RecordingStream,
+    k: u8,
+    kind: rerun::external::re_sdk_types::blueprint::components::ContainerKind,
+    children: Vec<String>,
+    row_shares: &[f32],
+    col_shares: &[f32],
+) -> Result<(), rerun::RecordingStreamError> {
+    use rerun::external::re_sdk_types::blueprint::archetypes::ContainerBlueprint;
+    use rerun::external::re_sdk_types::blueprint::components::{ColumnShare, IncludedContent, RowShare};
+    let mut arch = ContainerBlueprint::new(kind).with_contents(children.into_iter().map(|p| IncludedContent(p.into())));
+    if !row_shares.is_empty() {
+        arch = arch.with_row_shares(row_shares.iter().map(|&s| RowShare(s.into())));
+    }
+    if !col_shares.is_empty() {
+        arch = arch.with_col_shares(col_shares.iter().map(|&s| ColumnShare(s.into())));
+    }
+    rec.log(blueprint_path("container", k), &arch)
 }
 
 /// Width and height of the stress–displacement plot in the 2-D view's units.
@@ -484,7 +501,7 @@ pub fn log_increment(world: &mut World) {
     let scale = case.output.deformation_scale;
     let n_nodes = mesh.mesh.nodes.len();
     let width = mesh.modelled_width;
-    let shift = 1.15 * mesh.modelled_length;
+    let shift = COLUMN_PITCH * mesh.modelled_length;
 
     let mut ply_data: Vec<Vec<(usize, f64)>> = vec![Vec::new(); mesh.n_plies];
     // Per ply: (quad, fibre strain ε11, plastic shear, initiation index f, ruptured).
@@ -534,7 +551,7 @@ pub fn log_increment(world: &mut World) {
 
     for (k, data) in ply_data.iter_mut().enumerate() {
         data.sort_by_key(|d| d.0);
-        let off = -(k as f64) * 1.2 * width;
+        let off = -(k as f64) * ROW_PITCH * width;
         let smax = data.iter().map(|d| d.1.abs()).fold(1e-30, f64::max);
         let mut pos = Vec::with_capacity(4 * data.len());
         let mut col = Vec::with_capacity(4 * data.len());
@@ -561,7 +578,7 @@ pub fn log_increment(world: &mut World) {
     // 0.02), column 3 initiation index f (black where f ≥ 1, cut elements show 0) with the cracks.
     for (k, data) in maps.iter_mut().enumerate() {
         data.sort_by_key(|d| d.0);
-        let off = -(k as f64) * 1.2 * width;
+        let off = -(k as f64) * ROW_PITCH * width;
         for (j, name) in ["fibre_strain", "plastic_shear", "initiation_index"].iter().enumerate() {
             let dx = (j + 1) as f64 * shift;
             let mut pos = Vec::with_capacity(4 * data.len());
@@ -608,7 +625,7 @@ pub fn log_increment(world: &mut World) {
     }
     for (k, data) in if_data.iter_mut().enumerate() {
         data.sort_by_key(|d| d.0);
-        let off = -((mesh.n_plies + k) as f64) * 1.2 * width;
+        let off = -((mesh.n_plies + k) as f64) * ROW_PITCH * width;
         let mut pos = Vec::with_capacity(4 * data.len());
         let mut col = Vec::with_capacity(4 * data.len());
         for &(q, d, failed) in data.iter() {
