@@ -521,7 +521,9 @@ pub struct SolverConfig {
     /// delaminated interface and a free edge has no other stiffness there, and its dofs fly off
     /// (measured on the short DNT at le = 0.55 mm: a ghost dof of the 90° ply at the notch flank
     /// jumped 0.8 mm per iterate and Newton cycled with period 5 at every pseudo-time step).
-    /// Default true.
+    /// In every other step (displacement and dissipation control), a Newton sequence that ran
+    /// away (an iterate beyond the model's size) is retried once from its start with the drag
+    /// η/Δt on failed points only (`drag_retries` in `summary.json`). Default true.
     #[serde(default = "default_true")]
     pub viscous_failed_points: bool,
     /// Fraction of the secant stiffness t/δ that the Newton loop's secant phases use on the

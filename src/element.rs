@@ -239,12 +239,14 @@ pub struct CohesiveMode {
     /// per unit area in the increment. The solver sets ζ = η / Δt with η = `solver.viscosity` and
     /// Δt = ΔU / U_max the increment's share of the loading (pseudo-time).
     pub viscosity: f64,
-    /// The viscous traction acts on failed points too (in every mode, opening and contact
-    /// alike). Set in the steps at held U (rupture and relaxation steps), where the viscous term
-    /// stands for the dynamics of an unstable drop: there a fragment between a failed crack, a
-    /// delaminated interface and a free edge has no other stiffness, and without the drag its
-    /// dofs fly off and Newton cycles (see `solver.viscous_failed_points`).
-    pub viscous_failed: bool,
+    /// Drag ζ_f (N/mm³, 0 = off) on failed points: the traction ζ_f (δ − δ_committed) in every
+    /// mode (opening and contact alike), tangent +ζ_f, energy booked as viscous. A fragment
+    /// between a failed crack, a delaminated interface and a free edge has no other stiffness,
+    /// and without the drag its dofs fly off. The solver sets ζ_f = ζ in the steps at held U
+    /// (rupture and relaxation steps), where the viscous term stands for the dynamics of an
+    /// unstable drop, and ζ_f = η/Δt in the retry of a Newton sequence that ran away (see
+    /// `solver.viscous_failed_points` and `systems::solve::newton_with_fallback`).
+    pub failed_drag: f64,
 }
 
 impl Default for CohesiveMode {
@@ -254,16 +256,15 @@ impl Default for CohesiveMode {
             secant_scale: 1.0,
             sticky_failure: false,
             viscosity: 0.0,
-            viscous_failed: false,
+            failed_drag: 0.0,
         }
     }
 }
 
 /// Adds the viscous regularisation of [`CohesiveMode::viscosity`] to the tractions of a law
 /// response evaluated from `base` at `sep`, and records `sep` and the viscous energy in the new
-/// state. Returns the ζ applied (0 when off, or failed without [`CohesiveMode::viscous_failed`]),
-/// which the caller adds to each mode's
-/// tangent.
+/// state. Returns the ζ applied (ζ on a point that has not failed, [`CohesiveMode::failed_drag`]
+/// on a failed one; 0 when off), which the caller adds to each mode's tangent.
 pub fn add_viscous(
     mode: CohesiveMode,
     base: &crate::cohesive::CohesivePoint,
@@ -272,8 +273,12 @@ pub fn add_viscous(
 ) -> f64 {
     r.state.separation = sep;
     r.state.viscous_energy = base.viscous_energy;
-    if mode.viscosity > 0.0 && (!r.state.failed || mode.viscous_failed) {
-        let z = mode.viscosity;
+    let z = if r.state.failed {
+        mode.failed_drag
+    } else {
+        mode.viscosity
+    };
+    if z > 0.0 {
         let mut e = 0.0;
         for i in 0..3 {
             let d = sep[i] - base.separation[i];

@@ -442,6 +442,8 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
     world.insert_resource(crate::systems::solve::SecantExtrapolations::default());
     world.insert_resource(crate::systems::solve::ChordSteps::default());
     world.insert_resource(crate::systems::solve::RunawayIterates::default());
+    world.insert_resource(crate::systems::solve::RunawayRetryDrag::default());
+    world.insert_resource(crate::systems::solve::DragRetries::default());
     world.insert_resource(crate::systems::solve::BestIterate::default());
     world.insert_resource(crate::pipeline::RelaxationSteps::default());
     world.insert_resource(crate::pipeline::RuptureSteps::default());

@@ -128,6 +128,9 @@ pub struct Summary {
     /// Newton phases ended because an iterate moved some dof farther than the model's largest
     /// extent (a runaway iterate: no equilibrium of a small-strain model is there).
     pub runaway_iterates: usize,
+    /// Newton sequences retried with the drag on failed cohesive points after a runaway iterate
+    /// (`systems::solve::newton_with_fallback`).
+    pub drag_retries: usize,
     /// Secant-phase Newton steps solved with a reused factorization (`solver.secant_factor_reuse`).
     pub chord_steps: usize,
     /// Relaxation steps at fixed U taken (`solver.relaxation_steps`).
@@ -261,6 +264,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         secant_extrapolations: world.resource::<crate::systems::solve::SecantExtrapolations>().0,
         chord_steps: world.resource::<crate::systems::solve::ChordSteps>().0,
         runaway_iterates: world.resource::<crate::systems::solve::RunawayIterates>().0,
+        drag_retries: world.resource::<crate::systems::solve::DragRetries>().0,
         relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,
         rupture_steps: world.resource::<crate::pipeline::RuptureSteps>().0,
         path_following: *world.resource::<crate::pipeline::PathFollowingStats>(),

@@ -66,6 +66,18 @@ pub fn runaway_displacement(world: &World) -> Option<(f64, f64)> {
     (umax > limit).then_some((umax, limit))
 }
 
+/// The drag ζ_f = η/Δt (N/mm³) on failed cohesive points with which [`newton_with_fallback`]
+/// retries a Newton sequence that ran away, for the current step (η = `solver.viscosity`, Δt the
+/// step's pseudo-time); 0 = no retry (no viscosity, `solver.viscous_failed_points` off, or a
+/// step at held U, whose drag is on from the start). Set by [`solve_equilibrium`].
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct RunawayRetryDrag(pub f64);
+
+/// Newton sequences retried with the drag on failed points after a runaway iterate
+/// ([`newton_with_fallback`]), over the run, all attempts.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct DragRetries(pub usize);
+
 /// Secant-phase steps solved with the factor of an earlier iteration of the phase (chord steps,
 /// `solver.secant_factor_reuse`) over the run, all attempts.
 #[derive(Resource, Clone, Copy, Debug, Default)]
@@ -202,7 +214,7 @@ pub const FALLBACK_TO_DISPLACEMENT: &str = "dissipation predictor unusable (elas
 /// round changed anything (bounded by `solver.max_damage_rounds`).
 pub fn solve_equilibrium(world: &mut World) {
     let settings = world.resource::<Case>().0.solver.clone();
-    {
+    let retry_drag = {
         // Pseudo-time of the increment for the viscous regularisation: ΔU / U_max.
         let umax = world.resource::<Case>().0.load.max_displacement;
         let l = world.resource::<crate::resources::LoadState>();
@@ -218,9 +230,21 @@ pub fn solve_equilibrium(world: &mut World) {
         let held = l.pseudo_dt > 0.0 && l.dissipation_step.is_none();
         let mut mode = world.resource_mut::<crate::resources::TangentMode>();
         mode.viscosity = if viscous { settings.viscosity / dt } else { 0.0 };
-        mode.viscous_failed = viscous && held && settings.viscous_failed_points;
+        mode.failed_drag = if viscous && held && settings.viscous_failed_points {
+            mode.viscosity
+        } else {
+            0.0
+        };
         mode.secant_scale = settings.secant_scale;
-    }
+        // A sequence that runs away is retried with the drag on failed points (also under
+        // dissipation control, where the viscous term is otherwise off).
+        if settings.viscosity > 0.0 && settings.viscous_failed_points && dt > 0.0 && mode.failed_drag == 0.0 {
+            settings.viscosity / dt
+        } else {
+            0.0
+        }
+    };
+    world.insert_resource(RunawayRetryDrag(retry_drag));
     let mut eq = Equilibrium::default();
     world.resource_mut::<CycleSavings>().attempt = 0;
     let arc = {
@@ -738,13 +762,59 @@ fn condensed_tangent(world: &mut World) -> Result<(Vec<f64>, f64), String> {
     Ok((w, kt))
 }
 
+/// [`newton_sequence`], and once more from the same start with the drag of
+/// [`RunawayRetryDrag`] on failed cohesive points if that sequence failed after an iterate ran
+/// away ([`runaway_displacement`]).
+///
+/// A runaway iterate follows a mode that nothing holds: a fragment cut off by a failed crack, a
+/// delaminated interface and a free edge (measured on `dnt_fine` at U = 0.22 → 0.24 mm: a corner
+/// chip of a 90° element at the notch flank, its ghost copies at 3.5e6 mm). The drag
+/// ζ_f (δ − δ_committed) holds such a fragment where the committed state had it, as it does in
+/// the steps at held U; elsewhere failed points open or close freely as before, at the price of
+/// the drag's booked viscous energy. Sequences that do not run away, and the steps at held U
+/// (whose drag is already on), are unchanged bit for bit. Retries are counted in
+/// [`DragRetries`].
+fn newton_with_fallback(
+    world: &mut World,
+    s: &crate::config::SolverConfig,
+    predictor: bool,
+    arc: Option<DissipationConstraint>,
+) -> Result<(usize, f64), (usize, String)> {
+    let zeta = world.resource::<RunawayRetryDrag>().0;
+    if zeta <= 0.0 {
+        return newton_sequence(world, s, predictor, arc);
+    }
+    let u0 = world.resource::<Dofs>().u.clone();
+    let applied0 = world.resource::<crate::resources::LoadState>().applied;
+    let trials0 = save_trials(world);
+    let runaways0 = world.resource::<RunawayIterates>().0;
+    let (it1, msg) = match newton_sequence(world, s, predictor, arc) {
+        Ok(r) => return Ok(r),
+        Err(e) => e,
+    };
+    if msg == FALLBACK_TO_DISPLACEMENT || world.resource::<RunawayIterates>().0 == runaways0 {
+        return Err((it1, msg));
+    }
+    world.resource_mut::<DragRetries>().0 += 1;
+    world.resource_mut::<Dofs>().u.copy_from_slice(&u0);
+    world.resource_mut::<crate::resources::LoadState>().applied = applied0;
+    restore_trials(world, &trials0);
+    let saved = world.resource::<crate::resources::TangentMode>().0.failed_drag;
+    world.resource_mut::<crate::resources::TangentMode>().0.failed_drag = zeta;
+    debug_phase("drag retry");
+    let r = newton_sequence(world, s, predictor, arc);
+    world.resource_mut::<crate::resources::TangentMode>().0.failed_drag = saved;
+    r.map(|(it2, rel)| (it1 + it2, rel))
+        .map_err(|(it2, msg2)| (it1 + it2, format!("{msg}; retried with drag on failed points: {msg2}")))
+}
+
 /// Consistent-tangent Newton; if it fails, the same attempt is restarted from the same point with
 /// secant stiffness on the softening branches of the cohesive laws (positive semi-definite,
 /// linearly convergent, allowed four times the iterations) to a relaxed residual of 1e-4, then
 /// finished with the consistent tangent (or, failing that, the secant) to the requested
 /// tolerance, before the load stepper cuts back. The iteration limit therefore applies per
 /// phase: an attempt may take up to 10 × `solver.max_iterations` iterations in all.
-fn newton_with_fallback(
+fn newton_sequence(
     world: &mut World,
     s: &crate::config::SolverConfig,
     predictor: bool,

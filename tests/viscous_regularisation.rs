@@ -10,7 +10,7 @@
 //! * the element's viscous energy equals ½ ζ Σ_g w_g |Δ_g − Δ_c,g|² (1e-12), and it is included
 //!   in the dissipated energy;
 //! * a failed point carries no viscous traction, except in the steps at held U
-//!   (`CohesiveMode::viscous_failed`), where it carries exactly the viscous one (1e-12), with the
+//!   (`CohesiveMode::failed_drag`), where it carries exactly the viscous one (1e-12), with the
 //!   tangent checked by finite differences (relative 1e-5);
 //! * ζ = 0 changes nothing (bit-identical forces).
 
@@ -177,7 +177,7 @@ fn failed_committed() -> (f64, [f64; 16], Vec<CohesivePoint>) {
     (d3, uc, c)
 }
 
-/// In the steps at held U (`CohesiveMode::viscous_failed`), failed points carry the viscous
+/// In the steps at held U (`CohesiveMode::failed_drag` = ζ), failed points carry the viscous
 /// traction too: opening past δ3 from a failed committed state, the force is exactly the viscous
 /// one (the law carries nothing), the tangent matches finite differences, and the energy is
 /// booked as viscous.
@@ -188,7 +188,7 @@ fn failed_points_carry_the_viscous_drag_at_held_u() {
     let z = 1e4;
     let mode = CohesiveMode {
         viscosity: z,
-        viscous_failed: true,
+        failed_drag: z,
         ..Default::default()
     };
     let (a, b) = (eval(&u, &c, 0.0), eval_mode(&u, &c, mode));
