@@ -22,18 +22,19 @@
 //! * The drop happens at the rupture displacement: every increment after the peak is a rupture
 //!   step (ΔU_min, one smallest displacement step) or a relaxation step at fixed U, so the last U
 //!   exceeds the peak's by at most ΔU_min (relative 1e-9).
-//! * Without the rupture step and the relaxation (`relaxation_steps = 0`) the same run follows
-//!   the full one bit for bit and stops where the full run took its first step at held U:
-//!   `Termination::UnstableRupture` at the peak's U (bit for bit the same peak) when that is the
-//!   rupture step, the smallest step that reaches the rupture strain finding no equilibrium at
-//!   fixed U; or `NoConvergence` (dissipation steps refused as elastic unloading) where the full
-//!   run took a relaxation step. This is what the viscous steps at held U are for. (Before the
-//!   extrapolated secant steps it was the first kind; since, at this build, the second, at
-//!   U = 0.350 mm, 249.5 MPa.)
+//! * Without the rupture step and the relaxation (`relaxation_steps = 0`) a dissipation attempt
+//!   that ruptures fibres is re-equilibrated at fixed U instead of rejected. That run follows the
+//!   full one bit for bit at least up to the first such attempt, and in a later one (since the
+//!   drag retry of dc4170e, which holds the fragments the cascade cuts off) it computes the drop
+//!   within one increment: `Termination::LoadDrop`, every increment before the last shared with
+//!   the full run bit for bit, its peak the last of them (measured:
+//!   248.8 MPa, 19 increments, 7 drag retries, against the full run's 251.6 MPa after three more
+//!   halvings of τ). Before the retry it stopped there, `UnstableRupture` or `NoConvergence`. So
+//!   the rupture step is what brackets the rupture displacement within ΔU_min (1.1 % more
+//!   strength here), no longer what makes the drop computable.
 //! * With the rupture step available, a dissipation-controlled attempt that ruptures fibres is
 //!   rejected in the round of its first ruptures (`attempts.csv`), not re-equilibrated at fixed
-//!   U; the bit-identical peak of the bare run (which still re-equilibrates, and fails) shows
-//!   that this changes no converged increment. Measured: 5 such attempts, 116 Newton iterations
+//!   U. Measured at the change: 5 such attempts, 116 Newton iterations
 //!   in all (2 372 before the change); 1 781 Newton iterations in all the attempts of the run
 //!   against 4 037, 29 s against 105 s (`afem run`, alone on the machine).
 //! * `ruptures.csv` (the output file) against the ECS state: the ruptured elements of the
@@ -238,46 +239,65 @@ fn the_ligament_ruptures_and_the_load_drops() {
         afem::output::history_row(&r, 0)
     };
 
-    // Without the rupture step and the relaxation, the drop is not computed. The bare run
-    // follows the full one bit for bit up to where the full run needed its first step at held
-    // U, and stops there: an unstable rupture from the peak, when that step is the rupture step,
-    // or "no convergence" when it is a relaxation step taken after dissipation steps that found
-    // only the elastic-unloading root of the constraint (measured with the extrapolated secant
-    // steps, `solver.secant_extrapolation`: at U = 0.350 mm, 249.5 MPa, three such refusals,
-    // then one relaxation step of 6 iterations, and loading resumed to the 251.6 MPa peak).
-    let held_u: f64 = attempts
+    // Without the rupture step and the relaxation (`relaxation_steps = 0`) a dissipation attempt
+    // that ruptures fibres is not rejected but re-equilibrated at fixed U. The bare run follows
+    // the full one bit for bit at least up to the first such attempt (the full run rejects it and
+    // halves τ; measured: the bare run's attempt failed there too, and the halved τ gave the same
+    // increment). In a later such attempt the cascade runs round by round at fixed U, and since
+    // the drag retry (`systems::solve::newton_with_fallback`) it converges: the bare run ends by
+    // the load drop in its last increment, every earlier one shared with the full run, the last
+    // of them its peak. Before the retry its Newton phases ran away and it stopped where the
+    // full run first held U ("unstable rupture" or "no convergence").
+    let first_rupture_attempt: usize = attempts
         .iter()
-        .find(|a| (a[1] == "relaxation" || a[1] == "rupture") && a[5] == "true")
-        .map(|a| a[2].parse().unwrap())
-        .expect("the full run took a step at held U");
+        .find(|a| a[5] == "false" && a.iter().any(|f| f.contains("fibre ruptures under dissipation control")))
+        .map(|a| a[0].parse().unwrap())
+        .expect("the full run rejected an attempt that ruptured fibres");
     let mut bare = c.clone();
     bare.solver.relaxation_steps = 0;
     let o2 = run_case(&bare, &RunOptions::in_memory(1), |_| {}).expect("run");
     let rows2 = &o2.world.resource::<History>().rows;
     println!(
-        "without the rupture step: {:?} (first held-U step of the full run at U = {held_u} mm)",
-        o2.termination
+        "without the rupture step: {:?}, {} increments, peak {} MPa, {} drag retries (full run: first \
+         rupture attempt in increment {first_rupture_attempt}, peak {peak} MPa)",
+        o2.termination,
+        rows2.len(),
+        o2.summary.peak_nominal_stress_mpa,
+        o2.summary.drag_retries
     );
-    assert!(rows2.len() <= rows.len());
-    for (k, (a, b)) in rows.iter().zip(rows2).enumerate() {
+    let shared = rows2.len() - 1;
+    assert!(
+        shared >= first_rupture_attempt - 1,
+        "the bare run left before the first rupture attempt"
+    );
+    for (k, (a, b)) in rows.iter().zip(rows2).take(shared).enumerate() {
         assert_eq!(strip(a), strip(b), "row {k}: the bare run left the full run's path");
     }
-    assert_eq!(rows2.last().unwrap().applied_displacement_mm, held_u);
-    match o2.termination {
-        Termination::UnstableRupture { at_mm, ruptures, .. } => {
-            assert!(ruptures > 0);
-            assert_eq!(at_mm, u_peak, "the unstable rupture starts from the peak");
-            assert_eq!(rows2.len(), ipk + 1);
-            assert_eq!(rows2[ipk].nominal_stress_mpa, peak);
-        }
-        Termination::NoConvergence(ref m) => {
-            assert!(m.contains("unloaded elastically"), "{m}");
-            let relaxed = attempts
-                .iter()
-                .any(|a| a[1] == "relaxation" && a[5] == "true" && a[2].parse::<f64>().unwrap() == held_u);
-            assert!(relaxed, "the full run relaxed at U = {held_u} mm");
-        }
-        ref t => panic!("without relaxation the run ended {t:?}"),
+    assert_eq!(
+        o2.termination,
+        Termination::LoadDrop,
+        "the bare run ended {:?}",
+        o2.termination
+    );
+    let last2 = rows2.last().unwrap();
+    assert!(last2.fibre_ruptures > 0 && last2.nominal_stress_mpa < c.load.stop_load_fraction * peak);
+    assert_eq!(
+        o2.summary.peak_nominal_stress_mpa,
+        rows[shared - 1].nominal_stress_mpa,
+        "the bare run's peak is the last shared increment"
+    );
+    assert!(o2.summary.peak_nominal_stress_mpa <= peak);
+    assert!(
+        o2.summary.drag_retries > 0,
+        "the fixed-U cascade converged without the drag retry"
+    );
+    for r in rows2 {
+        assert!(
+            r.energy_balance_error <= 0.01,
+            "bare run, increment {}: {}",
+            r.increment,
+            r.energy_balance_error
+        );
     }
 
     // Without the cycle check (`solver.cycle_check = false`) the same path, bit for bit: every
