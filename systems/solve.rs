@@ -498,6 +498,29 @@ type Trials = (
     Vec<Vec<crate::cohesive::CohesivePoint>>,
 );
 
+/// A Newton iterate to come back to: the displacements, U and the cohesive trial states.
+struct IterateState {
+    u: Vec<f64>,
+    applied: f64,
+    trials: Trials,
+}
+
+impl IterateState {
+    fn save(world: &mut World) -> Self {
+        Self {
+            u: world.resource::<Dofs>().u.clone(),
+            applied: world.resource::<crate::resources::LoadState>().applied,
+            trials: save_trials(world),
+        }
+    }
+
+    fn restore(&self, world: &mut World) {
+        world.resource_mut::<Dofs>().u.copy_from_slice(&self.u);
+        world.resource_mut::<crate::resources::LoadState>().applied = self.applied;
+        restore_trials(world, &self.trials);
+    }
+}
+
 /// Copies the cohesive trial states (interfaces, segments) in query order.
 fn save_trials(world: &mut World) -> Trials {
     let mut qi = world.query::<&crate::components::InterfacePoints>();
@@ -781,28 +804,21 @@ fn newton_with_fallback(
     arc: Option<DissipationConstraint>,
 ) -> Result<(usize, f64), (usize, String)> {
     let zeta = world.resource::<RunawayRetryDrag>().0;
-    if zeta <= 0.0 {
-        return newton_sequence(world, s, predictor, arc);
-    }
-    let u0 = world.resource::<Dofs>().u.clone();
-    let applied0 = world.resource::<crate::resources::LoadState>().applied;
-    let trials0 = save_trials(world);
+    let start = IterateState::save(world);
     let runaways0 = world.resource::<RunawayIterates>().0;
-    let (it1, msg) = match newton_sequence(world, s, predictor, arc) {
+    let (it1, msg) = match newton_sequence(world, s, predictor, arc, &start) {
         Ok(r) => return Ok(r),
         Err(e) => e,
     };
-    if msg == FALLBACK_TO_DISPLACEMENT || world.resource::<RunawayIterates>().0 == runaways0 {
+    if zeta <= 0.0 || msg == FALLBACK_TO_DISPLACEMENT || world.resource::<RunawayIterates>().0 == runaways0 {
         return Err((it1, msg));
     }
     world.resource_mut::<DragRetries>().0 += 1;
-    world.resource_mut::<Dofs>().u.copy_from_slice(&u0);
-    world.resource_mut::<crate::resources::LoadState>().applied = applied0;
-    restore_trials(world, &trials0);
+    start.restore(world);
     let saved = world.resource::<crate::resources::TangentMode>().0.failed_drag;
     world.resource_mut::<crate::resources::TangentMode>().0.failed_drag = zeta;
     debug_phase("drag retry");
-    let r = newton_sequence(world, s, predictor, arc);
+    let r = newton_sequence(world, s, predictor, arc, &start);
     world.resource_mut::<crate::resources::TangentMode>().0.failed_drag = saved;
     r.map(|(it2, rel)| (it1 + it2, rel))
         .map_err(|(it2, msg2)| (it1 + it2, format!("{msg}; retried with drag on failed points: {msg2}")))
@@ -813,36 +829,30 @@ fn newton_with_fallback(
 /// linearly convergent, allowed four times the iterations) to a relaxed residual of 1e-4, then
 /// finished with the consistent tangent (or, failing that, the secant) to the requested
 /// tolerance, before the load stepper cuts back. The iteration limit therefore applies per
-/// phase: an attempt may take up to 10 × `solver.max_iterations` iterations in all.
+/// phase: an attempt may take up to 10 × `solver.max_iterations` iterations in all. `start` is
+/// the current state (the caller's copy, so that a retry can restore it too).
 fn newton_sequence(
     world: &mut World,
     s: &crate::config::SolverConfig,
     predictor: bool,
     arc: Option<DissipationConstraint>,
+    start: &IterateState,
 ) -> Result<(usize, f64), (usize, String)> {
-    let u0 = world.resource::<Dofs>().u.clone();
-    let applied0 = world.resource::<crate::resources::LoadState>().applied;
-    let trials0 = save_trials(world);
     world.insert_resource(BestIterate {
         rel: f64::INFINITY,
         u: Vec::new(),
-        applied: applied0,
+        applied: start.applied,
     });
     debug_phase("consistent");
     let (it1, msg) = match newton(world, s, predictor, arc) {
         Ok(r) => return Ok(r),
         Err(e) => e,
     };
+    start.restore(world);
     if msg == FALLBACK_TO_DISPLACEMENT {
-        world.resource_mut::<Dofs>().u.copy_from_slice(&u0);
-        world.resource_mut::<crate::resources::LoadState>().applied = applied0;
-        restore_trials(world, &trials0);
         return Err((it1, msg));
     }
     // Secant phase from the same start, to a relaxed residual (1e-4) or the requested one.
-    world.resource_mut::<Dofs>().u.copy_from_slice(&u0);
-    world.resource_mut::<crate::resources::LoadState>().applied = applied0;
-    restore_trials(world, &trials0);
     let mut relaxed = s.clone();
     relaxed.max_iterations = 4 * s.max_iterations;
     relaxed.residual_tolerance = s.residual_tolerance.max(1e-4);
@@ -864,16 +874,12 @@ fn newton_sequence(
         return Ok((it1 + it2, rel2));
     }
     // Close to equilibrium: finish with the consistent tangent, else with the secant.
-    let u1 = world.resource::<Dofs>().u.clone();
-    let applied1 = world.resource::<crate::resources::LoadState>().applied;
-    let trials1 = save_trials(world);
+    let secant_end = IterateState::save(world);
     debug_phase("finish");
     match newton(world, s, false, arc) {
         Ok((it3, rel)) => Ok((it1 + it2 + it3, rel)),
         Err((it3, _)) => {
-            world.resource_mut::<Dofs>().u.copy_from_slice(&u1);
-            world.resource_mut::<crate::resources::LoadState>().applied = applied1;
-            restore_trials(world, &trials1);
+            secant_end.restore(world);
             world.resource_mut::<crate::resources::TangentMode>().secant = true;
             let mut full = s.clone();
             full.max_iterations = 4 * s.max_iterations;
