@@ -35,6 +35,7 @@ fn main() {
         out_dir: Some(out.clone()),
         threads: 2,
         rerun: true,
+        checkpoint_interval_s: None,
     };
     let o = run_case(&case, &opts, |w| {
         let m = w.resource::<Measures>();

@@ -14,7 +14,7 @@
 pub const NONE: u32 = u32::MAX;
 
 /// The dof map: free numbering and prescribed values.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct DofMap {
     /// Total number of dofs (physical + ghost).
     pub n_dofs: usize,

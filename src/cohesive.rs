@@ -359,7 +359,7 @@ impl std::error::Error for LawError {
 
 /// Committed (or trial) state of one cohesive integration point. Plain data; `Default` is the
 /// virgin state.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CohesivePoint {
     /// Largest separation reached per mode, δmax,i ≥ 0 (mm): mode I the largest positive δn,
     /// modes II/III the largest |δ|.

@@ -48,7 +48,7 @@ pub struct PlyElement {
 }
 
 /// Global dofs of an assembled entity, in the order of its local matrix.
-#[derive(Component, Clone, Debug, Default)]
+#[derive(Component, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct ElementDofs(pub Vec<usize>);
 
 /// Value slots of the local matrix entries in the global CSC pattern (see
@@ -87,7 +87,7 @@ pub struct LocalSystem {
 }
 
 /// Integration points of a ply element and their committed and trial states.
-#[derive(Component, Clone, Debug, Default)]
+#[derive(Component, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct PlyIntegration {
     /// Parent-domain points (ξ, η, w).
     pub points: Vec<ParentPoint>,
@@ -98,7 +98,7 @@ pub struct PlyIntegration {
 }
 
 /// Element-averaged quantities of a ply element (volume average over its integration points).
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct ElementAverage {
     /// Stress in the ply frame [σ11, σ22, τ12] (MPa).
     pub stress_local: [f64; 3],
@@ -115,11 +115,11 @@ pub struct ElementAverage {
 }
 
 /// Quadratic initiation index f = (⟨σn⟩/σ̂n)² + (τs/τ̂s)² of an uncracked ply element (DESIGN.md 3.2).
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct InitiationIndex(pub f64);
 
 /// Energies of an assembled entity at the last evaluation (mJ).
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct EnergyState {
     /// Recoverable energy.
     pub stored: f64,
@@ -146,7 +146,7 @@ pub struct InterfaceElement {
 
 /// Integration points of an interface element and their cohesive states: 2×2 Gauss over uncut
 /// plies, or points on the overlay of the partitions of cut ply elements above and below.
-#[derive(Component, Clone, Debug, Default)]
+#[derive(Component, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct InterfacePoints {
     /// Points (parent coordinates, weight, source mathematical elements).
     pub points: Vec<IfPoint>,
@@ -176,7 +176,7 @@ impl InterfacePoints {
 }
 
 /// Kind of an intra-ply crack, by the ply's fibre angle.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum CrackKind {
     /// In a 90° ply (fibres across the load).
     Transverse,
@@ -188,7 +188,7 @@ pub enum CrackKind {
 
 /// End of a crack instance: the last cut element, the edge the crack leaves it through and the
 /// exit point; `neighbour` is the element across that edge (None on a free or symmetry boundary).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CrackTip {
     /// Quad index of the end element.
     pub quad: usize,
@@ -222,7 +222,7 @@ pub struct CrackInstance {
 }
 
 /// One ghost copy of a physical node for a crack.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GhostNode {
     /// Side of the physical node: −1 (Ω1) or +1 (Ω2); the ghost serves the other side's ME.
     pub side: i8,
@@ -279,7 +279,7 @@ pub struct CohesiveSegment {
 }
 
 /// Integration points of a cohesive segment and their states.
-#[derive(Component, Clone, Debug, Default)]
+#[derive(Component, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SegmentPoints {
     /// (ξ, η, weight·length) in the cut element's parent domain.
     pub points: Vec<[f64; 3]>,
@@ -292,7 +292,7 @@ pub struct SegmentPoints {
 }
 
 /// Fibre rupture state of a ply element (DESIGN.md 3.5).
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct FibreRupture {
     /// Fibres ruptured (permanent once the increment is committed).
     pub ruptured: bool,

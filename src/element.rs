@@ -169,7 +169,7 @@ pub enum InterfaceLaw<'a> {
 }
 
 /// Result at one interface integration point, kept for output.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InterfacePointOut {
     /// Sliding [Δx, Δy] (mm).
     pub sliding: [f64; 2],
@@ -182,7 +182,7 @@ pub struct InterfacePointOut {
 /// Integration point of an interface element: parent coordinates, weight (physical weight =
 /// `w · det J`), and which mathematical element of the lower and upper ply supplies the
 /// displacement there (0 = ME1 / uncut, 1 = ME2).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct IfPoint {
     /// Parent ξ.
     pub xi: f64,
@@ -220,7 +220,7 @@ pub fn interface_gauss() -> Vec<IfPoint> {
 }
 
 /// How the cohesive kernels evaluate their laws inside a Newton attempt.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CohesiveMode {
     /// Secant stiffness on softening branches (see [`secant_tangent`]).
     pub secant: bool,
@@ -457,7 +457,7 @@ pub fn quad4_interface(
 }
 
 /// Output of one cohesive-segment point.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SegmentPointOut {
     /// Opening δn and sliding δs in the crack frame (mm).
     pub separation: [f64; 2],

@@ -12,6 +12,7 @@
 #![warn(missing_docs)]
 
 pub mod assembly;
+pub mod checkpoint;
 pub mod cohesive;
 pub mod compare;
 pub mod components;

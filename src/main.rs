@@ -1,5 +1,5 @@
 //! `afem` command line: `afem run CASE.toml`, `afem check CASE.toml`, `afem validate OUT_DIR`,
-//! `afem compare OUT_DIR...`, `afem study STUDY.toml`.
+//! `afem compare OUT_DIR...`, `afem study STUDY.toml`, `afem resume OUT_DIR`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -68,6 +68,35 @@ enum Command {
         /// `case.toml` a run writes; `--set name=NAME` renames the run and its output folder).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
+        /// Write the restart file checkpoint.bin after a converged increment at most every this
+        /// many seconds (0: after every increment), and on Ctrl-C; `afem resume OUT` goes on from it.
+        #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
+        checkpoint_interval: f64,
+        /// Write no restart file.
+        #[arg(long)]
+        no_checkpoint: bool,
+    },
+    /// Resume a stopped run (interrupted, killed) from the checkpoint.bin in its output folder:
+    /// the files are cut back to the checkpoint and continued; the recording of the rest goes to
+    /// <case>.resumed-<increment>.rrd (open it with <case>.rrd: one timeline).
+    Resume {
+        /// The run's output folder (holding checkpoint.bin).
+        out: PathBuf,
+        /// Threads for the element kernels (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Do not write the Rerun recording.
+        #[arg(long)]
+        no_rerun: bool,
+        /// As for `run`.
+        #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
+        checkpoint_interval: f64,
+        /// Write no restart file.
+        #[arg(long)]
+        no_checkpoint: bool,
     },
     /// Compare a finished (or stopped) DNT run with the test: prints the table and writes
     /// validation.md and the SVG plots into the run's folder.
@@ -268,6 +297,8 @@ fn main() -> ExitCode {
             max_displacement,
             element_size,
             sets,
+            checkpoint_interval,
+            no_checkpoint,
         } => {
             // The shortening flags are overrides like `--set`, applied after it, through the same
             // path (one validation, errors naming the override).
@@ -286,69 +317,138 @@ fn main() -> ExitCode {
                     return ExitCode::from(EXIT_INPUT);
                 }
             };
-            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+            let threads = threads.unwrap_or_else(default_threads);
             let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&case.name));
             let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
-            let bar = if quiet {
-                indicatif::ProgressBar::hidden()
-            } else {
-                let b = indicatif::ProgressBar::with_draw_target(Some(1000), indicatif::ProgressDrawTarget::stderr());
-                b.set_style(
-                    indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] U {msg}")
-                        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-                );
-                b
-            };
+            let bar = progress_bar(quiet);
             let umax = case.load.max_displacement;
             let opts = RunOptions {
                 out_dir: Some(out_dir.clone()),
                 threads,
                 rerun: !no_rerun,
+                checkpoint_interval_s: checkpoint_policy(checkpoint_interval, no_checkpoint),
             };
-            let result = run_case(&case, &opts, |w| {
-                let m = w.resource::<Measures>();
-                bar.set_position((1000.0 * m.applied_displacement_mm / umax) as u64);
-                bar.set_message(format!(
-                    "{:.4} mm  σ {:.1} MPa  inc {}  it {}",
-                    m.applied_displacement_mm, m.nominal_stress_mpa, m.increment, m.newton_iterations
-                ));
-            });
+            let result = run_case(&case, &opts, |w| show_increment(&bar, w, umax));
             bar.finish_and_clear();
-            match result {
-                Ok(o) => {
-                    let s = &o.summary;
-                    say!(
-                        "{}: {} increments, peak nominal stress {:.2} MPa, initial modulus {:.1} MPa, {}; wrote {}",
-                        s.case,
-                        s.increments,
-                        s.peak_nominal_stress_mpa,
-                        s.initial_modulus_mpa,
-                        s.termination,
-                        out_dir.display()
-                    );
-                    // DNT runs: the validation table and plots, also for a stopped run.
-                    let targets = afem::validate::default_targets();
-                    if matches!(case.geometry, afem::config::GeometryConfig::Dnt { .. }) && targets.exists() {
-                        match afem::validate::validate_dir(&out_dir, &targets) {
-                            Ok(r) => say_raw!("{}", afem::validate::markdown(&r)),
-                            Err(e) => eprintln!("afem: validation report: {e}"),
-                        }
-                    }
-                    if o.termination.is_success() {
-                        ExitCode::SUCCESS
-                    } else {
-                        ExitCode::from(EXIT_STOPPED)
-                    }
-                }
-                Err(RunError::Config(e)) => {
-                    eprintln!("afem: invalid input: {e}");
-                    ExitCode::from(EXIT_INPUT)
-                }
-                Err(e) => {
-                    eprintln!("afem: {e}");
-                    ExitCode::from(EXIT_STOPPED)
+            report_run(result, &case, &out_dir)
+        }
+        Command::Resume {
+            out,
+            threads,
+            quiet,
+            no_rerun,
+            checkpoint_interval,
+            no_checkpoint,
+        } => {
+            let fail = |e: &dyn std::fmt::Display| {
+                eprintln!("afem: {e}");
+                ExitCode::from(EXIT_INPUT)
+            };
+            let ck = match afem::checkpoint::read(&out) {
+                Ok(c) => c,
+                Err(e) => return fail(&e),
+            };
+            let case = match ck.case() {
+                Ok(c) => c,
+                Err(e) => return fail(&format!("invalid input: {e}")),
+            };
+            say!(
+                "resuming {} from increment {} (U = {:.4} mm, {:.0} s into the run) in {}",
+                case.name,
+                ck.increments,
+                ck.stepper_committed_displacement(),
+                ck.elapsed_s,
+                out.display()
+            );
+            let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
+            let bar = progress_bar(quiet);
+            let umax = case.load.max_displacement;
+            let opts = RunOptions {
+                out_dir: Some(out.clone()),
+                threads: threads.unwrap_or_else(default_threads),
+                rerun: !no_rerun,
+                checkpoint_interval_s: checkpoint_policy(checkpoint_interval, no_checkpoint),
+            };
+            let result = afem::run::resume_case_with(&out, &ck, &opts, |_| {}, |w| show_increment(&bar, w, umax));
+            bar.finish_and_clear();
+            report_run(result, &case, &out)
+        }
+    }
+}
+
+/// All cores.
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
+/// The checkpoint option of `run` and `resume`.
+fn checkpoint_policy(interval_s: f64, off: bool) -> Option<f64> {
+    (!off).then_some(interval_s.max(0.0))
+}
+
+/// The progress bar on stderr (hidden with `--quiet`).
+fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let b = indicatif::ProgressBar::with_draw_target(Some(1000), indicatif::ProgressDrawTarget::stderr());
+    b.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] U {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    b
+}
+
+/// Shows a converged increment on the progress bar.
+fn show_increment(bar: &indicatif::ProgressBar, w: &bevy_ecs::world::World, umax: f64) {
+    let m = w.resource::<Measures>();
+    bar.set_position((1000.0 * m.applied_displacement_mm / umax) as u64);
+    bar.set_message(format!(
+        "{:.4} mm  σ {:.1} MPa  inc {}  it {}",
+        m.applied_displacement_mm, m.nominal_stress_mpa, m.increment, m.newton_iterations
+    ));
+}
+
+/// Prints the outcome of a run (and, for a DNT run, the validation table) and maps it to the
+/// exit code.
+fn report_run(
+    result: Result<afem::run::RunOutcome, RunError>,
+    case: &CaseConfig,
+    out_dir: &std::path::Path,
+) -> ExitCode {
+    match result {
+        Ok(o) => {
+            let s = &o.summary;
+            say!(
+                "{}: {} increments, peak nominal stress {:.2} MPa, initial modulus {:.1} MPa, {}; wrote {}",
+                s.case,
+                s.increments,
+                s.peak_nominal_stress_mpa,
+                s.initial_modulus_mpa,
+                s.termination,
+                out_dir.display()
+            );
+            // DNT runs: the validation table and plots, also for a stopped run.
+            let targets = afem::validate::default_targets();
+            if matches!(case.geometry, afem::config::GeometryConfig::Dnt { .. }) && targets.exists() {
+                match afem::validate::validate_dir(out_dir, &targets) {
+                    Ok(r) => say_raw!("{}", afem::validate::markdown(&r)),
+                    Err(e) => eprintln!("afem: validation report: {e}"),
                 }
             }
+            if o.termination.is_success() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(EXIT_STOPPED)
+            }
+        }
+        Err(RunError::Config(e)) => {
+            eprintln!("afem: invalid input: {e}");
+            ExitCode::from(EXIT_INPUT)
+        }
+        Err(e) => {
+            eprintln!("afem: {e}");
+            ExitCode::from(EXIT_STOPPED)
         }
     }
 }

@@ -43,7 +43,7 @@ pub struct PlyLaw {
 }
 
 /// State of one ply integration point (plain data).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlyPoint {
     /// Plastic shear state (Ramberg–Osgood).
     pub shear: ShearState,

@@ -124,6 +124,27 @@ impl<K: LineFile> LineSink<K> {
         })
     }
 
+    /// Opens the existing `dir/K::NAME` to resume a run: cuts it back to `len` bytes (what it held
+    /// at the checkpoint; an error if it is shorter) and appends from there.
+    pub fn reopen(dir: &Path, len: u64) -> std::io::Result<Self> {
+        let path = dir.join(K::NAME);
+        let mut file = std::fs::OpenOptions::new().read(true).write(true).open(&path)?;
+        let have = file.metadata()?.len();
+        if have < len {
+            return Err(std::io::Error::other(format!(
+                "{have} bytes, shorter than the {len} it had at the checkpoint"
+            )));
+        }
+        file.set_len(len)?;
+        use std::io::Seek;
+        file.seek(std::io::SeekFrom::End(0))?;
+        Ok(Self {
+            file: Some(file),
+            path,
+            kind: std::marker::PhantomData,
+        })
+    }
+
     /// Appends one line and flushes it to the OS (nothing if the file is closed); on an error
     /// the file is closed with a message.
     pub fn write_line(&mut self, line: &str) {

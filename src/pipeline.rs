@@ -243,16 +243,16 @@ pub const DISSIPATION_EASY_FACTOR: usize = 2;
 pub const MIN_RELAXATION_DT: f64 = 1.0 / 1024.0;
 
 /// Relaxation steps taken (pseudo-time steps at fixed U, `solver.relaxation_steps`).
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct RelaxationSteps(pub usize);
 
 /// Rupture steps taken: viscous displacement steps of ΔU_min after the smallest step failed with
 /// fibres rupturing (the first step of a relaxation; `solver.relaxation_steps`).
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct RuptureSteps(pub usize);
 
 /// Work of the dissipation-controlled stepper (`solver.path_following = "dissipation"`).
-#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct PathFollowingStats {
     /// Converged increments under dissipation control.
     pub dissipation_steps: usize,
@@ -329,22 +329,63 @@ fn attempt_increment(
 /// under five largest displacement steps), and the run stops when τ falls
 /// below τ₀/64 (then relaxation at fixed U, if configured, is the last resort). From an elastic
 /// state the increment starts with a displacement step instead (see `solve_equilibrium`).
-pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -> Termination {
+pub fn run_load_steps(world: &mut World, on_increment: impl FnMut(&World)) -> Termination {
+    run_load_steps_from(world, None, on_increment, |_, _, _| {})
+}
+
+/// The load stepper's own state between two attempts: with the world, what a restart needs
+/// ([`crate::checkpoint`]). Plain data.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Stepper {
+    /// The next displacement step ΔU (mm).
+    pub du: f64,
+    /// Relaxation (`solver.relaxation_steps` > 0 with viscosity): pseudo-time steps at fixed U.
+    relax: Option<Relaxation>,
+    /// Relaxation steps since loading last resumed.
+    relax_steps: usize,
+    /// Dissipation control (`solver.path_following = "dissipation"`): τ once switched.
+    pub tau: Option<DissipationStepSize>,
+}
+
+impl Stepper {
+    /// The state at the start of a run: the first step ΔU₀ = U_max / increments.
+    pub fn start(case: &CaseConfig) -> Self {
+        Self {
+            du: case.load.max_displacement / case.load.increments as f64,
+            relax: None,
+            relax_steps: 0,
+            tau: None,
+        }
+    }
+}
+
+/// [`run_load_steps`] from a given stepper state (`None`: the start of the run), with
+/// `on_checkpoint(world, stepper, interrupted)` called at every point where the world holds a
+/// committed state and the stepper is about to take its next attempt: after each converged
+/// increment (`interrupted` false) and once more on interruption (true), before returning.
+pub fn run_load_steps_from(
+    world: &mut World,
+    start: Option<Stepper>,
+    mut on_increment: impl FnMut(&World),
+    mut on_checkpoint: impl FnMut(&World, &Stepper, bool),
+) -> Termination {
     let case = world.resource::<Case>().0.clone();
     let du0 = case.load.max_displacement / case.load.increments as f64;
     let du_min = du0 * case.load.min_increment_fraction;
     let du_max = du0 * case.load.max_increment_factor;
-    let mut du = du0;
-    // Relaxation (solver.relaxation_steps > 0 with viscosity): pseudo-time steps at fixed U.
-    let mut relax: Option<Relaxation> = None;
-    let mut relax_steps = 0usize;
-    // Dissipation control (solver.path_following = "dissipation"): τ once switched.
-    let mut tau: Option<DissipationStepSize> = None;
+    let mut st = start.unwrap_or_else(|| Stepper::start(&case));
+    let mut seen = world.resource::<History>().rows.len();
     loop {
+        let rows = world.resource::<History>().rows.len();
+        if rows != seen {
+            seen = rows;
+            on_checkpoint(world, &st, false);
+        }
         if INTERRUPTED.load(Ordering::SeqCst) {
+            on_checkpoint(world, &st, true);
             return Termination::Interrupted;
         }
-        if let Some(Relaxation { dt: relax_dt, push }) = relax {
+        if let Some(Relaxation { dt: relax_dt, push }) = st.relax {
             // Hold U (after a push of `push`, the rupture step) and advance pseudo-time by
             // dt·ΔU_min/U_max: the viscous regularisation lets an unstable crack or rupture cascade
             // advance gradually, and the load drops at fixed displacement. A failed step halves
@@ -370,7 +411,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             match result {
                 Err(eq) => {
                     let relax_dt = relax_dt * 0.5;
-                    relax = Some(Relaxation { dt: relax_dt, push });
+                    st.relax = Some(Relaxation { dt: relax_dt, push });
                     if relax_dt < MIN_RELAXATION_DT * (1.0 - 1e-12) {
                         if eq.ruptures_at_failure > 0 {
                             return unstable_rupture(world, &eq);
@@ -394,22 +435,22 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 }
             }
             let pushed = push > 0.0;
-            relax = Some(Relaxation {
+            st.relax = Some(Relaxation {
                 dt: (relax_dt * 2.0).min(1.0),
                 push: 0.0,
             });
-            relax_steps += 1;
+            st.relax_steps += 1;
             let eq = world.resource::<Equilibrium>().clone();
             let f_after = last_reaction_force(world);
             // Quiet (no insertion round, load steady to 0.1 %): resume loading at the smallest step.
             if !pushed && eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
-                relax = None;
-                du = du_min;
-                if let Some(t) = tau.as_mut() {
+                st.relax = None;
+                st.du = du_min;
+                if let Some(t) = st.tau.as_mut() {
                     t.restart();
                 }
             }
-            if relax_steps > case.solver.relaxation_steps {
+            if st.relax_steps > case.solver.relaxation_steps {
                 return Termination::NoConvergence(format!(
                     "still not at rest after {} relaxation steps at fixed U",
                     case.solver.relaxation_steps
@@ -421,7 +462,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
         if committed >= case.load.max_displacement * (1.0 - 1e-12) {
             return Termination::ReachedMaxDisplacement;
         }
-        if let Some(mut step) = tau {
+        if let Some(mut step) = st.tau {
             let t = step.tau;
             // One dissipation-controlled increment: Newton finds U with it (or, from an elastic
             // state, a displacement step of du whose damage rounds keep the constraint).
@@ -429,8 +470,8 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 let mut l = world.resource_mut::<LoadState>();
                 l.applied = committed;
                 l.dissipation_step = Some(t);
-                l.displacement_target = (committed + du).min(case.load.max_displacement);
-                l.pseudo_dt = du / case.load.max_displacement;
+                l.displacement_target = (committed + st.du).min(case.load.max_displacement);
+                l.pseudo_dt = st.du / case.load.max_displacement;
             }
             let result = attempt_increment(world, "dissipation", &case, &mut on_increment);
             {
@@ -455,15 +496,15 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                         f64::INFINITY
                     };
                     if step.converged(easy, limit) {
-                        du = (du * 1.5).min(du_max);
+                        st.du = (st.du * 1.5).min(du_max);
                     }
-                    tau = Some(step);
-                    relax_steps = 0;
+                    st.tau = Some(step);
+                    st.relax_steps = 0;
                 }
                 Err(eq) => {
                     let smallest = step.failed();
-                    tau = Some(step);
-                    du = (du * 0.5).max(du_min);
+                    st.tau = Some(step);
+                    st.du = (st.du * 0.5).max(du_min);
                     if smallest {
                         let message = format!(
                             "dissipation control at the smallest step τ = {:.3e} mJ: {}",
@@ -471,7 +512,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                             eq.failure.as_deref().unwrap_or_default()
                         );
                         match after_smallest_step(world, &case, &eq, message, du_min) {
-                            Ok(r) => relax = Some(r),
+                            Ok(r) => st.relax = Some(r),
                             Err(end) => return end,
                         }
                     }
@@ -479,7 +520,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
             }
             continue;
         }
-        if tau.is_none()
+        if st.tau.is_none()
             && case.solver.path_following == crate::config::PathFollowing::Dissipation
             && case
                 .solver
@@ -487,31 +528,31 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
                 .is_some_and(|u| committed >= u * (1.0 - 1e-12))
         {
             // solver.dissipation_from reached: dissipation control from here on.
-            tau = Some(DissipationStepSize::new(switch_to_dissipation(world, &case, committed)));
+            st.tau = Some(DissipationStepSize::new(switch_to_dissipation(world, &case, committed)));
             continue;
         }
-        let target = (committed + du).min(case.load.max_displacement);
+        let target = (committed + st.du).min(case.load.max_displacement);
         world.resource_mut::<LoadState>().applied = target;
         match attempt_increment(world, "displacement", &case, &mut on_increment) {
             Ok(true) => return Termination::LoadDrop,
             Ok(false) => {
                 if easy_increment(world, case.solver.easy_iterations) {
-                    du = (du * 1.5).min(du_max);
+                    st.du = (st.du * 1.5).min(du_max);
                 }
-                relax_steps = 0;
+                st.relax_steps = 0;
             }
             Err(eq) => {
-                if tau.is_none() && case.solver.path_following == crate::config::PathFollowing::Dissipation {
+                if st.tau.is_none() && case.solver.path_following == crate::config::PathFollowing::Dissipation {
                     // Switch to dissipation control for the rest of the run.
-                    tau = Some(DissipationStepSize::new(switch_to_dissipation(world, &case, committed)));
-                    du = (du * 0.5).max(du_min);
+                    st.tau = Some(DissipationStepSize::new(switch_to_dissipation(world, &case, committed)));
+                    st.du = (st.du * 0.5).max(du_min);
                     continue;
                 }
-                du *= 0.5;
-                if du < du_min * (1.0 - 1e-12) {
+                st.du *= 0.5;
+                if st.du < du_min * (1.0 - 1e-12) {
                     let message = eq.failure.clone().unwrap_or_default();
                     match after_smallest_step(world, &case, &eq, message, du_min) {
-                        Ok(r) => relax = Some(r),
+                        Ok(r) => st.relax = Some(r),
                         Err(end) => return end,
                     }
                 }
@@ -525,7 +566,7 @@ pub fn run_load_steps(world: &mut World, mut on_increment: impl FnMut(&World)) -
 /// a halving (a halving that bracketed a fibre rupture, or a hard step, is not undone at once:
 /// growing there repeated the failed attempt, `attempts.csv` of the main job). The stepper gives
 /// up on τ below τ₀/64, and a quiet relaxation step restarts it at τ₀/16.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DissipationStepSize {
     /// The first step τ₀ (mJ), from [`first_dissipation_step`].
     pub tau0: f64,
@@ -585,7 +626,7 @@ fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -
 
 /// Relaxation at fixed U in progress: the pseudo-time step `dt` as a fraction of ΔU_min/U_max,
 /// and the displacement the next step first adds (`push`: ΔU_min for the rupture step, else 0).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Relaxation {
     dt: f64,
     push: f64,

@@ -334,7 +334,7 @@ impl fmt::Display for PlasticityError {
 impl std::error::Error for PlasticityError {}
 
 /// Committed or trial state (plain data, Copy, Default = virgin).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ShearState {
     /// Signed plastic shear strain γp.
     pub plastic_strain: f64,

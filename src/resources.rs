@@ -62,7 +62,7 @@ pub struct CrackLaws(pub Vec<Option<YangCoxLaw>>);
 pub struct InterfaceModels(pub Vec<InterfaceModel>);
 
 /// Dof map and displacement vectors (contiguous arrays over all dofs).
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Dofs {
     /// Free/prescribed numbering.
     pub map: DofMap,
@@ -175,7 +175,7 @@ pub enum TangentState {
 pub struct SkipElementMatrices(pub bool);
 
 /// Load state of the displacement-controlled driver.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct LoadState {
     /// Applied end displacement U of the current trial (mm).
     pub applied: f64,
@@ -204,7 +204,7 @@ pub struct LoadState {
 }
 
 /// Outcome of the last equilibrium attempt.
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Equilibrium {
     /// Converged.
     pub converged: bool,
@@ -232,7 +232,7 @@ pub struct Equilibrium {
 }
 
 /// Per-stage wall-clock totals (seconds), Rapier-style.
-#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct StageTimers {
     /// Element kernels (ply + interface).
     pub elements: f64,
@@ -253,7 +253,7 @@ pub struct StageTimers {
 }
 
 /// Measured response of the current (trial) state; becomes a history row on commit.
-#[derive(Resource, Clone, Debug, Default, serde::Serialize)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Measures {
     /// Converged increment number (1-based).
     pub increment: usize,
@@ -348,7 +348,7 @@ impl Measures {
 }
 
 /// The run's accumulated results.
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct History {
     /// One row per converged increment.
     pub rows: Vec<Measures>,

@@ -4,8 +4,7 @@ use std::path::{Path, PathBuf};
 
 use crate::config::{CaseConfig, ConfigError};
 use crate::model::{build_world, ModelReport};
-use crate::output::CsvSink;
-use crate::pipeline::{run_load_steps, Termination};
+use crate::pipeline::Termination;
 use crate::resources::*;
 
 /// Errors of a run (input errors map to exit code 2).
@@ -33,6 +32,10 @@ pub struct RunOptions {
     pub threads: usize,
     /// Write the Rerun recording (if the feature is built and the case asks for it).
     pub rerun: bool,
+    /// Restart files (`checkpoint.bin`, [`crate::checkpoint`]) in the output folder: `None`
+    /// writes none; `Some(s)` writes one after a converged increment when s seconds have passed
+    /// since the last (0: after every increment), and always on interruption.
+    pub checkpoint_interval_s: Option<f64>,
 }
 
 /// Peak resident memory of this process so far (MiB), from `/proc/self/status` (NaN elsewhere).
@@ -55,6 +58,7 @@ impl RunOptions {
             out_dir: None,
             threads,
             rerun: false,
+            checkpoint_interval_s: None,
         }
     }
 }
@@ -305,14 +309,9 @@ pub fn run_case_with(
             case.source.display()
         );
         std::fs::write(&case_path, header + &text).map_err(|e| out_err(&case_path, e))?;
-        let csv = CsvSink::create(dir).map_err(|e| out_err(&dir.join("history.csv"), e))?;
-        world.insert_resource(csv);
-        let patterns = crate::output::PatternSink::create(dir).map_err(|e| out_err(&dir.join("patterns.jsonl"), e))?;
-        world.insert_resource(patterns);
-        let attempts = crate::output::AttemptSink::create(dir).map_err(|e| out_err(&dir.join("attempts.csv"), e))?;
-        world.insert_resource(attempts);
-        let ruptures = crate::output::RuptureSink::create(dir).map_err(|e| out_err(&dir.join("ruptures.csv"), e))?;
-        world.insert_resource(ruptures);
+        // A checkpoint of an earlier run into this folder is not this run's.
+        let _ = std::fs::remove_file(dir.join(crate::checkpoint::FILE));
+        open_sinks(&mut world, dir, None)?;
         #[cfg(feature = "rerun")]
         if opts.rerun && case.output.rerun {
             let path = dir.join(format!("{}.rrd", case.name));
@@ -320,11 +319,152 @@ pub fn run_case_with(
             world.insert_resource(sink);
         }
     }
-    let termination = run_load_steps(&mut world, on_increment);
+    execute(world, report, opts, None, on_increment)
+}
+
+/// Resumes the run whose output folder is `dir` from its `checkpoint.bin` ([`crate::checkpoint`]):
+/// rebuilds the model from the case saved in the checkpoint, restores the committed state, cuts
+/// `history.csv`, `attempts.csv`, `patterns.jsonl` and `ruptures.csv` back to the checkpoint and
+/// appends to them, and writes the recording of the rest to `<case>.resumed-<increment>.rrd`
+/// (the same recording id as `<case>.rrd`: opened together, the viewer shows one timeline).
+/// `opts.out_dir` is ignored (the run goes on in `dir`).
+pub fn resume_case(
+    dir: &Path,
+    opts: &RunOptions,
+    on_increment: impl FnMut(&bevy_ecs::world::World),
+) -> Result<RunOutcome, RunError> {
+    let ck = crate::checkpoint::read(dir).map_err(|e| out_err(&dir.join(crate::checkpoint::FILE), e))?;
+    resume_case_with(dir, &ck, opts, |_| {}, on_increment)
+}
+
+/// Like [`resume_case`], from the checkpoint `ck` already read from `dir`, with `customize`
+/// called on the rebuilt world before the state is restored (the hook of [`run_case_with`]).
+pub fn resume_case_with(
+    dir: &Path,
+    ck: &crate::checkpoint::Checkpoint,
+    opts: &RunOptions,
+    customize: impl FnOnce(&mut bevy_ecs::world::World),
+    on_increment: impl FnMut(&bevy_ecs::world::World),
+) -> Result<RunOutcome, RunError> {
+    let case = ck.case()?;
+    let (mut world, report) = build_world(&case, opts.threads)?;
+    customize(&mut world);
+    crate::checkpoint::restore(&mut world, ck).map_err(|e| out_err(&dir.join(crate::checkpoint::FILE), e))?;
+    {
+        // The wall-time column goes on from the interrupted run's clock.
+        let mut info = world.resource_mut::<RunInfo>();
+        let elapsed = std::time::Duration::from_secs_f64(ck.elapsed_s.max(0.0));
+        info.start = std::time::Instant::now().checked_sub(elapsed).unwrap_or(info.start);
+    }
+    open_sinks(&mut world, dir, Some(&ck.files))?;
+    #[cfg(feature = "rerun")]
+    if opts.rerun && case.output.rerun {
+        let path = dir.join(format!("{}.resumed-{}.rrd", case.name, ck.increments));
+        let mut sink = crate::rerun_log::RerunSink::create(&path, &world).map_err(|e| out_err(&path, e))?;
+        sink.curve = world
+            .resource::<History>()
+            .rows
+            .iter()
+            .map(|m| [m.gauge_displacement_mm as f32, m.nominal_stress_mpa as f32])
+            .collect();
+        world.insert_resource(sink);
+    }
+    let opts = RunOptions {
+        out_dir: Some(dir.to_path_buf()),
+        ..opts.clone()
+    };
+    execute(world, report, &opts, Some(ck.stepper), on_increment)
+}
+
+/// The line-oriented output files and their sinks.
+const LINE_FILES: [&str; 4] = ["history.csv", "attempts.csv", "patterns.jsonl", "ruptures.csv"];
+
+/// Opens the line sinks in `dir`: new files (`resume` None), or the existing ones cut back to the
+/// checkpoint's lengths and appended to.
+fn open_sinks(
+    world: &mut bevy_ecs::world::World,
+    dir: &Path,
+    resume: Option<&[(String, u64)]>,
+) -> Result<(), RunError> {
+    use crate::output::{AttemptSink, LineFile, LineSink, PatternSink, RuptureSink};
+    fn open<K: LineFile>(dir: &Path, resume: Option<&[(String, u64)]>) -> Result<LineSink<K>, RunError> {
+        let path = dir.join(K::NAME);
+        match resume {
+            None => LineSink::<K>::create(dir).map_err(|e| out_err(&path, e)),
+            Some(files) => {
+                let len = files
+                    .iter()
+                    .find(|f| f.0 == K::NAME)
+                    .map(|f| f.1)
+                    .ok_or_else(|| out_err(&path, "the checkpoint has no length for this file"))?;
+                LineSink::<K>::reopen(dir, len).map_err(|e| out_err(&path, e))
+            }
+        }
+    }
+    world.insert_resource(open::<crate::output::HistoryFile>(dir, resume)?);
+    world.insert_resource::<PatternSink>(open(dir, resume)?);
+    world.insert_resource::<AttemptSink>(open(dir, resume)?);
+    world.insert_resource::<RuptureSink>(open(dir, resume)?);
+    Ok(())
+}
+
+/// Byte lengths of the line files in `dir` (0 for a missing one).
+fn line_file_lengths(dir: &Path) -> Vec<(String, u64)> {
+    LINE_FILES
+        .iter()
+        .map(|n| {
+            (
+                n.to_string(),
+                std::fs::metadata(dir.join(n)).map(|m| m.len()).unwrap_or(0),
+            )
+        })
+        .collect()
+}
+
+/// Steps the load (from `start`, or from the beginning) with the checkpoint policy of `opts`,
+/// then writes the summary.
+fn execute(
+    mut world: bevy_ecs::world::World,
+    report: ModelReport,
+    opts: &RunOptions,
+    start: Option<crate::pipeline::Stepper>,
+    on_increment: impl FnMut(&bevy_ecs::world::World),
+) -> Result<RunOutcome, RunError> {
+    let ck_dir = opts.out_dir.clone().filter(|_| opts.checkpoint_interval_s.is_some());
+    let interval = opts.checkpoint_interval_s.unwrap_or(f64::INFINITY);
+    let mut last_written: Option<std::time::Instant> = None;
+    let mut written_rows = usize::MAX;
+    let on_checkpoint = |w: &bevy_ecs::world::World, st: &crate::pipeline::Stepper, interrupted: bool| {
+        let Some(dir) = &ck_dir else {
+            return;
+        };
+        let rows = w.resource::<History>().rows.len();
+        let due = last_written.is_none_or(|t| t.elapsed().as_secs_f64() >= interval);
+        if rows == 0 || rows == written_rows || !(due || interrupted) {
+            return;
+        }
+        let elapsed = w.resource::<RunInfo>().start.elapsed().as_secs_f64();
+        match crate::checkpoint::capture_ref(w, st, line_file_lengths(dir), elapsed)
+            .map_err(|e| out_err(&dir.join(crate::checkpoint::FILE), e))
+            .and_then(|ck| {
+                crate::checkpoint::write(dir, &ck).map_err(|e| out_err(&dir.join(crate::checkpoint::FILE), e))
+            }) {
+            Ok(()) => {
+                last_written = Some(std::time::Instant::now());
+                written_rows = rows;
+            }
+            Err(e) => eprintln!("afem: {e} (the run goes on; the previous checkpoint, if any, stays)"),
+        }
+    };
+    let termination = crate::pipeline::run_load_steps_from(&mut world, start, on_increment, on_checkpoint);
     #[cfg(feature = "rerun")]
     crate::rerun_log::finish(&mut world, &termination);
     let summary = summarize(&world, &report, &termination);
     if let Some(dir) = &opts.out_dir {
+        if termination.is_success() {
+            // Nothing is left to resume.
+            let _ = std::fs::remove_file(dir.join(crate::checkpoint::FILE));
+        }
         let path = dir.join("summary.json");
         let text = serde_json::to_string_pretty(&summary).map_err(|e| out_err(&path, e))?;
         std::fs::write(&path, text + "\n").map_err(|e| out_err(&path, e))?;

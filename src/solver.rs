@@ -45,7 +45,7 @@ pub enum SolveError {
 }
 
 /// Counters of the solver's work.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct SolverCounters {
     /// Symbolic LDLᵀ analyses (one per dof topology).
     pub symbolic_analyses: usize,

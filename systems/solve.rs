@@ -8,17 +8,17 @@ use crate::resources::{Case, Dofs, Equilibrium, GlobalSystem, MeshGeometry, Stag
 
 /// Relative residual of the last Newton iterate, and the largest reaction norm of a converged
 /// state so far (N), the floor of the residual's reference force.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct LastResidual(pub f64, pub f64);
 
 /// Number of attempts accepted by the stall rule (residual between `solver.residual_tolerance`
 /// and `solver.stall_tolerance` after every Newton phase).
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct StalledIncrements(pub usize);
 
 /// The iterate with the smallest relative residual below `solver.stall_tolerance` seen in the
 /// current attempt (its displacements), the state the stall rule accepts.
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct BestIterate {
     /// Its relative residual (∞ when none).
     pub rel: f64,
@@ -30,7 +30,7 @@ pub struct BestIterate {
 
 /// Work saved by ending Newton phases that entered a cycle ([`CycleWatch`]): the iterations
 /// such a phase would still have taken to its iteration limit, per attempt and over the run.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct CycleSavings {
     /// Iterations saved in the current attempt (reset by [`solve_equilibrium`]).
     pub attempt: usize,
@@ -41,12 +41,12 @@ pub struct CycleSavings {
 }
 
 /// Secant-phase steps extrapolated past α = 1 (`solver.secant_extrapolation`) over the run.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SecantExtrapolations(pub usize);
 
 /// Newton phases ended because an iterate moved a dof farther than the model's size
 /// ([`runaway_displacement`]) over the run, all attempts.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct RunawayIterates(pub usize);
 
 /// The largest |u| of the iterate and the limit it broke, when an iterate has run away: some
@@ -70,17 +70,17 @@ pub fn runaway_displacement(world: &World) -> Option<(f64, f64)> {
 /// retries a Newton sequence that ran away, for the current step (η = `solver.viscosity`, Δt the
 /// step's pseudo-time); 0 = no retry (no viscosity, `solver.viscous_failed_points` off, or a
 /// step at held U, whose drag is on from the start). Set by [`solve_equilibrium`].
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct RunawayRetryDrag(pub f64);
 
 /// Newton sequences retried with the drag on failed points after a runaway iterate
 /// ([`newton_with_fallback`]), over the run, all attempts.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct DragRetries(pub usize);
 
 /// Secant-phase steps solved with the factor of an earlier iteration of the phase (chord steps,
 /// `solver.secant_factor_reuse`) over the run, all attempts.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct ChordSteps(pub usize);
 
 /// Detects a Newton phase caught in a cycle. From its second iteration on, a phase's next
@@ -138,7 +138,7 @@ impl CycleWatch {
 
 /// Set by damage systems when they changed the model (rupture, new cracks): triggers another
 /// equilibrium at the same load.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct DamageChanged(pub bool);
 
 /// Dissipation control of one increment (the dissipation-based arc length of Gutiérrez 2004 and

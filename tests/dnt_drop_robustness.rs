@@ -55,6 +55,7 @@ fn run_variant(name: &str, edit: impl Fn(&mut CaseConfig)) -> String {
         out_dir: Some(dir.clone()),
         threads: 2,
         rerun: false,
+        checkpoint_interval_s: None,
     };
     let o = run_case(&c, &opts, |_| {}).expect("run");
     let rows = &o.world.resource::<History>().rows;

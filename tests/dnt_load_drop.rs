@@ -70,6 +70,7 @@ fn the_ligament_ruptures_and_the_load_drops() {
         out_dir: Some(dir.clone()),
         threads: 1,
         rerun: false,
+        checkpoint_interval_s: None,
     };
     let o = run_case(&c, &opts, |_| {}).expect("run");
     let world = &o.world;

@@ -43,6 +43,7 @@ fn recording_has_the_documented_entities_and_timeline() {
         out_dir: Some(dir.clone()),
         threads: 1,
         rerun: true,
+        checkpoint_interval_s: None,
     };
     let out = run_case(&case, &opts, |_| {}).expect("run");
     assert!(out.termination.is_success());

@@ -48,6 +48,7 @@ fn the_fine_dnt_step_that_ran_away_converges_with_the_drag_retry() {
         out_dir: Some(dir.clone()),
         threads: 2,
         rerun: false,
+        checkpoint_interval_s: None,
     };
     let o = run_case(&c, &opts, |w| {
         if w.resource::<History>().rows.len() >= 12 {

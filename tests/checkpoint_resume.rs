@@ -1,0 +1,185 @@
+//! Restart files: a run stopped after a converged increment and resumed from its
+//! `checkpoint.bin` computes what the uninterrupted run computes, bit for bit.
+//!
+//! ```text
+//!   uninterrupted:  inc 1 … k … n  ───────────────────────────────→ load drop
+//!   stopped:        inc 1 … k  ─ Ctrl-C ─ checkpoint.bin (state after inc k)
+//!   resumed:                   └ rebuild from the case, restore, append ─→ load drop
+//! ```
+//!
+//! Reference: the standard "same input, same output bits" (and DESIGN.md 3.3: the checks run on
+//! converged states, so a committed increment is a complete state of the model). Case:
+//! `assets/verification/dnt_short.toml` (the DNT with every mechanism on, le = 0.5 mm, 60 mm
+//! long; it reaches the load drop in about 21 increments, through rejected attempts, the switch
+//! to dissipation control, fibre ruptures and the rupture step). It is stopped at the first
+//! increment committed after a rejected attempt that had inserted cracks, so that the restored
+//! state holds rolled-back augmentation and the path after it needs the dissipation control's
+//! state and the stepper's halved steps.
+//! Tolerance: exact. Every column of `history.csv` but the wall time, and `attempts.csv`,
+//! `patterns.jsonl` and `ruptures.csv` byte for byte; the summary's physical figures and work
+//! counters equal (one more symbolic analysis: the resumed run analyses its pattern once).
+//! Also: a finished run leaves no checkpoint; a folder without one, or with a damaged one, is an
+//! error that names the file, not a panic.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+
+use afem::config::CaseConfig;
+use afem::pipeline::INTERRUPTED;
+use afem::resources::Measures;
+use afem::run::{resume_case, run_case, RunError, RunOptions};
+
+fn case() -> CaseConfig {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
+    CaseConfig::load(&p).expect("case loads")
+}
+
+fn opts(dir: &Path) -> RunOptions {
+    RunOptions {
+        out_dir: Some(dir.to_path_buf()),
+        threads: 2,
+        rerun: false,
+        checkpoint_interval_s: Some(0.0),
+    }
+}
+
+fn fresh_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("afem_checkpoint_resume_{}_{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// `history.csv` without the wall-time column.
+fn history_without_time(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("history.csv")).expect("history.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let t = header
+        .iter()
+        .position(|h| *h == "wall_time_s")
+        .expect("wall time column");
+    text.lines()
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| *i != t)
+                .map(|(_, v)| v)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect()
+}
+
+/// The first increment committed after a rejected attempt that had inserted cracks (attempts.csv:
+/// increment, control, …, converged, …, damage_rounds ≥ 2).
+fn increment_after_rollback(dir: &Path) -> usize {
+    let text = std::fs::read_to_string(dir.join("attempts.csv")).expect("attempts.csv");
+    let mut rejected_with_rounds = false;
+    for l in text.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        let (inc, converged, rounds) = (
+            f[0].parse::<usize>().unwrap(),
+            f[5] == "true",
+            f[7].parse::<usize>().unwrap(),
+        );
+        if !converged && rounds >= 2 {
+            rejected_with_rounds = true;
+        } else if converged && rejected_with_rounds {
+            return inc;
+        }
+    }
+    panic!(
+        "no rejected attempt with damage rounds before a committed one in {}",
+        dir.display()
+    );
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary")).expect("json")
+}
+
+#[test]
+fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
+    // 1. The uninterrupted run.
+    let full = fresh_dir("full");
+    let f = run_case(&case(), &opts(&full), |_| {}).expect("full run");
+    assert!(f.termination.is_success(), "{:?}", f.termination);
+    assert!(
+        !full.join(afem::checkpoint::FILE).exists(),
+        "a finished run must not leave a checkpoint behind"
+    );
+    let k = increment_after_rollback(&full);
+    let n = f.summary.increments;
+    assert!(k + 1 < n, "stop point {k} of {n} increments");
+
+    // 2. The same run, stopped (as by Ctrl-C) once increment k is committed.
+    let part = fresh_dir("part");
+    INTERRUPTED.store(false, Ordering::SeqCst);
+    let p = run_case(&case(), &opts(&part), |w| {
+        if w.resource::<Measures>().increment == k {
+            INTERRUPTED.store(true, Ordering::SeqCst);
+        }
+    })
+    .expect("stopped run");
+    INTERRUPTED.store(false, Ordering::SeqCst);
+    assert_eq!(p.summary.increments, k, "stopped after increment {k}");
+    assert!(
+        part.join(afem::checkpoint::FILE).exists(),
+        "Ctrl-C writes the checkpoint"
+    );
+    // The partial files hold the first k increments exactly.
+    assert_eq!(history_without_time(&part)[..], history_without_time(&full)[..=k]);
+
+    // 3. Resumed in the same folder.
+    let r = resume_case(&part, &opts(&part), |_| {}).expect("resumed run");
+    assert_eq!(r.termination, f.termination);
+    assert_eq!(history_without_time(&part), history_without_time(&full), "history.csv");
+    for name in ["attempts.csv", "patterns.jsonl", "ruptures.csv"] {
+        let a = std::fs::read(full.join(name)).expect("file");
+        let b = std::fs::read(part.join(name)).expect("file");
+        assert!(a == b, "{name} differs after the resume");
+    }
+    let (sf, sr) = (summary(&full), summary(&part));
+    for key in [
+        "increments",
+        "peak_nominal_stress_mpa",
+        "ultimate_strength_mpa",
+        "split_initiation_stress_mpa",
+        "split_length_at_peak_mm",
+        "delamination_wedge_angle_deg",
+        "max_energy_balance_error",
+        "newton_iterations",
+        "numeric_factorizations",
+        "assemblies",
+        "chord_steps",
+        "rupture_steps",
+        "dofs_end",
+        "cracks",
+        "path_following",
+    ] {
+        assert_eq!(sf[key], sr[key], "summary.json {key}");
+    }
+    assert_eq!(
+        sr["symbolic_analyses"].as_u64().unwrap(),
+        sf["symbolic_analyses"].as_u64().unwrap() + 1,
+        "the resumed run analyses its pattern once more"
+    );
+    assert!(!part.join(afem::checkpoint::FILE).exists());
+
+    // 4. Bad input: no checkpoint, a damaged one.
+    match resume_case(&part, &opts(&part), |_| {}) {
+        Err(RunError::Output { path, message }) => {
+            assert!(path.ends_with(afem::checkpoint::FILE), "{}", path.display());
+            assert!(!message.is_empty());
+        }
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => panic!("resuming a finished run must fail"),
+    }
+    std::fs::write(part.join(afem::checkpoint::FILE), b"not a checkpoint").expect("write");
+    match resume_case(&part, &opts(&part), |_| {}) {
+        Err(e) => assert!(e.to_string().contains(afem::checkpoint::FILE), "{e}"),
+        Ok(_) => panic!("a damaged checkpoint must be refused"),
+    }
+    let _ = std::fs::remove_dir_all(&full);
+    let _ = std::fs::remove_dir_all(&part);
+}
