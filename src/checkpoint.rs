@@ -11,12 +11,14 @@
 //! the symbolic analysis and the factor (the next attempt factorizes at its first iterate
 //! anyway), the stable assembly order (keyed by physical indices), the mesh and its lookup tables.
 //!
-//! A resumed run continues bit for bit what the interrupted one would have computed when no
-//! augmentation was rolled back before the checkpoint. A rolled-back attempt frees its entities,
-//! and bevy's allocator hands the freed slots to later cracks in an order this file cannot
-//! reproduce; past such a point a resumed run continues the same model and the same committed
-//! state, and its later increments may differ in the last digits (then by the path noise of the
-//! crack-insertion order, as any run with a different history of entity numbers).
+//! A resumed run continues bit for bit what the interrupted one would have computed (measured:
+//! `tests/checkpoint_resume.rs`, and the main job killed at increment 36 and resumed), with one
+//! condition. A rolled-back attempt frees the entities it spawned, and bevy 0.20 hands freed
+//! slots out again once 128 have gathered in its local free list; a restored world starts with
+//! an empty list and cannot reproduce which later crack gets which slot. Past 128 freed entities
+//! ([`Checkpoint::freed_entities`]) a resumed run continues the same state of the same model, and
+//! where a damage round then numbers its new ghost dofs in another order its later increments
+//! may differ in the last digits (the path noise of the crack-insertion order).
 //!
 //! The format is a header (`AFEMCKPT`, [`FORMAT`]) and the bincode of [`Checkpoint`]; it is
 //! written to a temporary file and renamed, so a run killed while writing leaves the previous
@@ -161,6 +163,7 @@ struct CrackLogState {
     insertions: Vec<(usize, usize, usize, EntityRef, f64)>,
     rounds: usize,
     time_s: f64,
+    freed_entities: usize,
 }
 
 /// Run-level counters and ledgers (resources).
@@ -230,6 +233,13 @@ impl Checkpoint {
     /// The case it was written for (parsed from [`Checkpoint::case_toml`]).
     pub fn case(&self) -> Result<crate::config::CaseConfig, crate::config::ConfigError> {
         crate::config::CaseConfig::from_toml_str(&self.case_toml, &self.case_source)
+    }
+
+    /// Entities freed by rolled-back augmentation before the checkpoint (see the module
+    /// documentation: from 128 on, bevy reuses freed slots, and a resumed run may then differ
+    /// from the uninterrupted one in the last digits).
+    pub fn freed_entities(&self) -> usize {
+        self.ledgers.crack_log.as_ref().map_or(0, |l| l.freed_entities)
     }
 
     /// U of the committed state at the checkpoint (mm).
@@ -406,6 +416,7 @@ pub fn capture_ref(
                 .collect(),
             rounds: l.rounds,
             time_s: l.time_s,
+            freed_entities: l.freed_entities,
         }),
         pending_ruptured: pending.ruptured.iter().map(|&e| refs.get(e)).collect(),
         pending_committed: pending.committed.iter().map(|&e| refs.get(e)).collect(),
@@ -666,6 +677,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
             insertions,
             rounds: log.rounds,
             time_s: log.time_s,
+            freed_entities: log.freed_entities,
         });
     }
     world.insert_resource(PendingDamage {

@@ -360,6 +360,12 @@ fn main() -> ExitCode {
                 ck.elapsed_s,
                 out.display()
             );
+            if ck.freed_entities() >= 128 {
+                say!(
+                    "note: {} entities were freed by rolled-back attempts before the checkpoint; the resumed run continues the same state, but may differ from an uninterrupted one in the last digits (see `afem::checkpoint`)",
+                    ck.freed_entities()
+                );
+            }
             let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
             let bar = progress_bar(quiet);
             let umax = case.load.max_displacement;

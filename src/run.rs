@@ -120,6 +120,11 @@ pub struct Summary {
     pub stage_times_s: StageTimers,
     /// Peak resident memory of the process (MiB).
     pub peak_memory_mib: f64,
+    /// Restart files written by this process (`checkpoint.bin`, [`crate::checkpoint`]) and the
+    /// wall time their capture and writing took (s).
+    pub checkpoints_written: usize,
+    /// See `checkpoints_written`.
+    pub checkpoint_time_s: f64,
     /// Newton attempts accepted by the stall rule (`solver.stall_tolerance`).
     pub stalled_attempts: usize,
     /// Newton phases ended at a cycle (an iterate came back to within 1e-9 of max |u| of an
@@ -234,6 +239,8 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         assemblies: sys.assemblies,
         stage_times_s: *world.resource::<StageTimers>(),
         peak_memory_mib: peak_rss_mib(),
+        checkpoints_written: 0,
+        checkpoint_time_s: 0.0,
         ultimate_strength_mpa: h.peak_stress,
         split_initiation_stress_mpa: h
             .rows
@@ -434,6 +441,7 @@ fn execute(
     let interval = opts.checkpoint_interval_s.unwrap_or(f64::INFINITY);
     let mut last_written: Option<std::time::Instant> = None;
     let mut written_rows = usize::MAX;
+    let (mut ck_count, mut ck_time) = (0usize, 0.0f64);
     let on_checkpoint = |w: &bevy_ecs::world::World, st: &crate::pipeline::Stepper, interrupted: bool| {
         let Some(dir) = &ck_dir else {
             return;
@@ -443,6 +451,7 @@ fn execute(
         if rows == 0 || rows == written_rows || !(due || interrupted) {
             return;
         }
+        let t0 = std::time::Instant::now();
         let elapsed = w.resource::<RunInfo>().start.elapsed().as_secs_f64();
         match crate::checkpoint::capture_ref(w, st, line_file_lengths(dir), elapsed)
             .map_err(|e| out_err(&dir.join(crate::checkpoint::FILE), e))
@@ -452,14 +461,18 @@ fn execute(
             Ok(()) => {
                 last_written = Some(std::time::Instant::now());
                 written_rows = rows;
+                ck_count += 1;
             }
             Err(e) => eprintln!("afem: {e} (the run goes on; the previous checkpoint, if any, stays)"),
         }
+        ck_time += t0.elapsed().as_secs_f64();
     };
     let termination = crate::pipeline::run_load_steps_from(&mut world, start, on_increment, on_checkpoint);
     #[cfg(feature = "rerun")]
     crate::rerun_log::finish(&mut world, &termination);
-    let summary = summarize(&world, &report, &termination);
+    let mut summary = summarize(&world, &report, &termination);
+    summary.checkpoints_written = ck_count;
+    summary.checkpoint_time_s = ck_time;
     if let Some(dir) = &opts.out_dir {
         if termination.is_success() {
             // Nothing is left to resume.

@@ -45,6 +45,10 @@ pub struct CrackLog {
     pub rounds: usize,
     /// Total time spent in augmentation (s).
     pub time_s: f64,
+    /// Entities freed by rolled-back augmentation (despawned cracks, ghost sets, segments, and
+    /// the undo record's own resource entity): bevy hands freed slots out again once 128 have
+    /// gathered, which a restart cannot reproduce ([`crate::checkpoint`]).
+    pub freed_entities: usize,
 }
 
 fn physical_point(xy: &[[f64; 2]; 4], xi: f64, eta: f64) -> [f64; 2] {
@@ -812,6 +816,9 @@ pub fn rollback_augmentation(world: &mut World) {
     let Some(undo) = world.remove_resource::<AugmentUndo>() else {
         return;
     };
+    if let Some(mut log) = world.get_resource_mut::<CrackLog>() {
+        log.freed_entities += undo.spawned.len() + 1;
+    }
     for e in undo.spawned.iter().rev() {
         world.despawn(*e);
     }

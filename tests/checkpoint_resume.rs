@@ -127,6 +127,15 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
         part.join(afem::checkpoint::FILE).exists(),
         "Ctrl-C writes the checkpoint"
     );
+    // The condition of the exact restart (`afem::checkpoint`): fewer than 128 freed entities,
+    // but some (the rolled-back attempt's cracks).
+    let ck = afem::checkpoint::read(&part).expect("checkpoint reads");
+    assert_eq!(ck.increments, k);
+    assert!(
+        (1..128).contains(&ck.freed_entities()),
+        "{} entities freed before the checkpoint",
+        ck.freed_entities()
+    );
     // The partial files hold the first k increments exactly.
     assert_eq!(history_without_time(&part)[..], history_without_time(&full)[..=k]);
 
