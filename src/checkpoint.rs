@@ -44,6 +44,10 @@ pub const FORMAT: u32 = 1;
 /// File name of the checkpoint in the output folder.
 pub const FILE: &str = "checkpoint.bin";
 
+/// The case tables a resumed run may override (`afem resume --set`): the Newton and stepping
+/// settings and the load schedule, not the model.
+pub const RESUME_OVERRIDABLE: [&str; 2] = ["solver.", "load."];
+
 /// Errors of reading or restoring a checkpoint.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
@@ -233,6 +237,29 @@ impl Checkpoint {
     /// The case it was written for (parsed from [`Checkpoint::case_toml`]).
     pub fn case(&self) -> Result<crate::config::CaseConfig, crate::config::ConfigError> {
         crate::config::CaseConfig::from_toml_str(&self.case_toml, &self.case_source)
+    }
+
+    /// The case with `sets` (`KEY=VALUE`, as `afem run --set`) applied for the rest of the run.
+    /// Only fields of how the rest is solved may change, those under [`RESUME_OVERRIDABLE`]:
+    /// the saved state belongs to one model (mesh, plies, materials, mechanisms, outputs).
+    pub fn case_with(&self, sets: &[String]) -> Result<crate::config::CaseConfig, crate::config::ConfigError> {
+        let case = self.case()?;
+        for set in sets {
+            let (key, value) = set.split_once('=').unwrap_or((set.as_str(), ""));
+            let key = key.trim();
+            if !RESUME_OVERRIDABLE.iter().any(|p| key.starts_with(p)) {
+                return Err(crate::config::ConfigError::Override {
+                    file: case.source.clone(),
+                    key: key.to_string(),
+                    value: value.trim().to_string(),
+                    message: format!(
+                        "a resumed run goes on with the saved model: only fields under {} can change",
+                        RESUME_OVERRIDABLE.join(", ")
+                    ),
+                });
+            }
+        }
+        case.with_overrides(sets)
     }
 
     /// Entities freed by rolled-back augmentation before the checkpoint (see the module

@@ -97,6 +97,10 @@ enum Command {
         /// Write no restart file.
         #[arg(long)]
         no_checkpoint: bool,
+        /// Change how the rest is solved: a field under `solver.` or `load.` (as `run --set`),
+        /// e.g. `--set solver.max_iterations=40` for a run that stopped without convergence.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Compare a finished (or stopped) DNT run with the test: prints the table and writes
     /// validation.md and the SVG plots into the run's folder.
@@ -339,6 +343,7 @@ fn main() -> ExitCode {
             no_rerun,
             checkpoint_interval,
             no_checkpoint,
+            sets,
         } => {
             let fail = |e: &dyn std::fmt::Display| {
                 eprintln!("afem: {e}");
@@ -348,7 +353,7 @@ fn main() -> ExitCode {
                 Ok(c) => c,
                 Err(e) => return fail(&e),
             };
-            let case = match ck.case() {
+            let case = match ck.case_with(&sets) {
                 Ok(c) => c,
                 Err(e) => return fail(&format!("invalid input: {e}")),
             };
@@ -375,7 +380,8 @@ fn main() -> ExitCode {
                 rerun: !no_rerun,
                 checkpoint_interval_s: checkpoint_policy(checkpoint_interval, no_checkpoint),
             };
-            let result = afem::run::resume_case_with(&out, &ck, &opts, |_| {}, |w| show_increment(&bar, w, umax));
+            let result =
+                afem::run::resume_case_with(&out, &ck, &case, &opts, |_| {}, |w| show_increment(&bar, w, umax));
             bar.finish_and_clear();
             report_run(result, &case, &out)
         }

@@ -341,20 +341,33 @@ pub fn resume_case(
     on_increment: impl FnMut(&bevy_ecs::world::World),
 ) -> Result<RunOutcome, RunError> {
     let ck = crate::checkpoint::read(dir).map_err(|e| out_err(&dir.join(crate::checkpoint::FILE), e))?;
-    resume_case_with(dir, &ck, opts, |_| {}, on_increment)
+    let case = ck.case()?;
+    resume_case_with(dir, &ck, &case, opts, |_| {}, on_increment)
 }
 
-/// Like [`resume_case`], from the checkpoint `ck` already read from `dir`, with `customize`
-/// called on the rebuilt world before the state is restored (the hook of [`run_case_with`]).
+/// Like [`resume_case`], from the checkpoint `ck` already read from `dir`, for the rest of the
+/// run under `case` (the checkpoint's, or with overrides of [`crate::checkpoint::Checkpoint::case_with`];
+/// then written to `case.resumed-<increment>.toml`), with `customize` called on the rebuilt
+/// world before the state is restored (the hook of [`run_case_with`]).
 pub fn resume_case_with(
     dir: &Path,
     ck: &crate::checkpoint::Checkpoint,
+    case: &CaseConfig,
     opts: &RunOptions,
     customize: impl FnOnce(&mut bevy_ecs::world::World),
     on_increment: impl FnMut(&bevy_ecs::world::World),
 ) -> Result<RunOutcome, RunError> {
-    let case = ck.case()?;
-    let (mut world, report) = build_world(&case, opts.threads)?;
+    let text = case.effective_toml().map_err(|e| out_err(&dir.join("case.toml"), e))?;
+    if text != ck.case_toml {
+        let path = dir.join(format!("case.resumed-{}.toml", ck.increments));
+        let header = format!(
+            "# The case of the increments after {} (resumed by afem {} with overrides).\n",
+            ck.increments,
+            env!("CARGO_PKG_VERSION")
+        );
+        std::fs::write(&path, header + &text).map_err(|e| out_err(&path, e))?;
+    }
+    let (mut world, report) = build_world(case, opts.threads)?;
     customize(&mut world);
     crate::checkpoint::restore(&mut world, ck).map_err(|e| out_err(&dir.join(crate::checkpoint::FILE), e))?;
     {

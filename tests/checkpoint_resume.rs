@@ -19,7 +19,9 @@
 //! `patterns.jsonl` and `ruptures.csv` byte for byte; the summary's physical figures and work
 //! counters equal (one more symbolic analysis: the resumed run analyses its pattern once).
 //! Also: a finished run leaves no checkpoint; a folder without one, or with a damaged one, is an
-//! error that names the file, not a panic.
+//! error that names the file, not a panic; a resume may change the load schedule and the solver
+//! settings (here U_max, set to the checkpoint's U: the run ends there, its first k increments
+//! as they were) but not the model (an override of the mesh is refused, naming the field).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
@@ -139,7 +141,31 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
     // The partial files hold the first k increments exactly.
     assert_eq!(history_without_time(&part)[..], history_without_time(&full)[..=k]);
 
-    // 3. Resumed in the same folder.
+    // 3. A copy resumed with an override of the load schedule: U_max set to the checkpoint's
+    //    U, so the rest is empty and the run ends at once as having reached U_max (without the
+    //    override it goes on to the load drop), its first k increments as they were; an override
+    //    of the model is refused.
+    let copy = fresh_dir("copy");
+    std::fs::create_dir_all(&copy).expect("mkdir");
+    for e in std::fs::read_dir(&part).expect("ls") {
+        let e = e.expect("entry");
+        std::fs::copy(e.path(), copy.join(e.file_name())).expect("copy");
+    }
+    let stop_here = format!("load.max_displacement={:?}", ck.stepper_committed_displacement());
+    let shorter = ck
+        .case_with(std::slice::from_ref(&stop_here))
+        .expect("a load override is allowed");
+    let c = afem::run::resume_case_with(&copy, &ck, &shorter, &opts(&copy), |_| {}, |_| {}).expect("resumed copy");
+    assert_eq!(c.termination, afem::pipeline::Termination::ReachedMaxDisplacement);
+    assert_eq!(history_without_time(&copy)[..], history_without_time(&full)[..=k]);
+    assert!(copy.join(format!("case.resumed-{k}.toml")).exists());
+    match ck.case_with(&["mesh.element_size=0.4".to_string()]) {
+        Err(afem::config::ConfigError::Override { key, .. }) => assert_eq!(key, "mesh.element_size"),
+        other => panic!("an override of the mesh must be refused, got {other:?}"),
+    }
+    let _ = std::fs::remove_dir_all(&copy);
+
+    // 4. Resumed in the same folder.
     let r = resume_case(&part, &opts(&part), |_| {}).expect("resumed run");
     assert_eq!(r.termination, f.termination);
     assert_eq!(history_without_time(&part), history_without_time(&full), "history.csv");
@@ -175,7 +201,7 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
     );
     assert!(!part.join(afem::checkpoint::FILE).exists());
 
-    // 4. Bad input: no checkpoint, a damaged one.
+    // 5. Bad input: no checkpoint, a damaged one.
     match resume_case(&part, &opts(&part), |_| {}) {
         Err(RunError::Output { path, message }) => {
             assert!(path.ends_with(afem::checkpoint::FILE), "{}", path.display());
