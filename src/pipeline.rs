@@ -360,9 +360,10 @@ impl Stepper {
 }
 
 /// [`run_load_steps`] from a given stepper state (`None`: the start of the run), with
-/// `on_checkpoint(world, stepper, interrupted)` called at every point where the world holds a
+/// `on_checkpoint(world, stepper, last)` called at every point where the world holds a
 /// committed state and the stepper is about to take its next attempt: after each converged
-/// increment (`interrupted` false) and once more on interruption (true), before returning.
+/// increment (`last` false), and once more (true) before returning on interruption or at U_max,
+/// where a later run may go on (`afem resume`, with a larger U_max).
 pub fn run_load_steps_from(
     world: &mut World,
     start: Option<Stepper>,
@@ -460,6 +461,7 @@ pub fn run_load_steps_from(
         }
         let committed = world.resource::<LoadState>().committed;
         if committed >= case.load.max_displacement * (1.0 - 1e-12) {
+            on_checkpoint(world, &st, true);
             return Termination::ReachedMaxDisplacement;
         }
         if let Some(mut step) = st.tau {

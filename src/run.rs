@@ -455,13 +455,13 @@ fn execute(
     let mut last_written: Option<std::time::Instant> = None;
     let mut written_rows = usize::MAX;
     let (mut ck_count, mut ck_time) = (0usize, 0.0f64);
-    let on_checkpoint = |w: &bevy_ecs::world::World, st: &crate::pipeline::Stepper, interrupted: bool| {
+    let on_checkpoint = |w: &bevy_ecs::world::World, st: &crate::pipeline::Stepper, last: bool| {
         let Some(dir) = &ck_dir else {
             return;
         };
         let rows = w.resource::<History>().rows.len();
         let due = last_written.is_none_or(|t| t.elapsed().as_secs_f64() >= interval);
-        if rows == 0 || rows == written_rows || !(due || interrupted) {
+        if rows == 0 || rows == written_rows || !(due || last) {
             return;
         }
         let t0 = std::time::Instant::now();
@@ -487,8 +487,8 @@ fn execute(
     summary.checkpoints_written = ck_count;
     summary.checkpoint_time_s = ck_time;
     if let Some(dir) = &opts.out_dir {
-        if termination.is_success() {
-            // Nothing is left to resume.
+        if matches!(termination, Termination::LoadDrop | Termination::UnstableRupture { .. }) {
+            // Ultimate failure: nothing is left to resume.
             let _ = std::fs::remove_file(dir.join(crate::checkpoint::FILE));
         }
         let path = dir.join("summary.json");
