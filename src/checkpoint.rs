@@ -38,8 +38,10 @@ use crate::systems::crack::{AugmentUndo, CrackLog};
 use crate::systems::damage::PendingDamage;
 use crate::systems::solve::*;
 
-/// Version of the checkpoint layout; a file of another version is refused.
-pub const FORMAT: u32 = 1;
+/// Version of the checkpoint layout; a file of another version is refused. Bumped with every
+/// change of the saved types (bincode is not self-describing): 1 = commit 142c7eb, 2 = the
+/// insertion log's count of freed entities added.
+pub const FORMAT: u32 = 2;
 
 /// File name of the checkpoint in the output folder.
 pub const FILE: &str = "checkpoint.bin";
