@@ -7,7 +7,8 @@
 //! once per process) into two folders: `history.csv` must be byte-identical once the
 //! `wall_time_s` column is removed (floats are written in shortest round-trip form, so this is a
 //! bit-for-bit comparison of every measure), and `summary.json` must agree on every field except
-//! wall times, stage timers and the thread count. Tolerance: exact.
+//! wall times, stage timers, the thread count, the memory peak and the restart files written
+//! (their number follows the wall clock, `--checkpoint-interval`). Tolerance: exact.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -74,7 +75,14 @@ fn summary_without_timings(dir: &Path) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     println!("{}: threads = {}", dir.display(), v["threads"]);
     let obj = v.as_object_mut().unwrap();
-    for k in ["wall_time_s", "stage_times_s", "threads", "peak_memory_mib"] {
+    for k in [
+        "wall_time_s",
+        "stage_times_s",
+        "threads",
+        "peak_memory_mib",
+        "checkpoints_written",
+        "checkpoint_time_s",
+    ] {
         assert!(obj.remove(k).is_some(), "summary.json has no `{k}`");
     }
     v
