@@ -39,8 +39,8 @@ use crate::systems::damage::PendingDamage;
 use crate::systems::solve::*;
 
 /// Version of the checkpoint layout; a file of another version is refused. Bumped with every
-/// change of the saved types (bincode is not self-describing): 1 = commit 142c7eb, 2 = the
-/// insertion log's count of freed entities added.
+/// change of the saved types (bincode is not self-describing): 1 = commit 142c7eb; 2 = the count
+/// of freed entities appended (a format-1 file is read as format 2 with a count of 0).
 pub const FORMAT: u32 = 2;
 
 /// File name of the checkpoint in the output folder.
@@ -169,7 +169,6 @@ struct CrackLogState {
     insertions: Vec<(usize, usize, usize, EntityRef, f64)>,
     rounds: usize,
     time_s: f64,
-    freed_entities: usize,
 }
 
 /// Run-level counters and ledgers (resources).
@@ -233,6 +232,9 @@ pub struct Checkpoint {
     interfaces: Vec<InterfaceState>,
     dynamic: Vec<DynamicState>,
     ledgers: Ledgers,
+    /// [`CrackLog::freed_entities`] at the checkpoint (last, so that a format-1 file, which
+    /// lacks it, reads as format 2 with 0 appended).
+    freed_entities: usize,
 }
 
 impl Checkpoint {
@@ -268,7 +270,7 @@ impl Checkpoint {
     /// documentation: from 128 on, bevy reuses freed slots, and a resumed run may then differ
     /// from the uninterrupted one in the last digits).
     pub fn freed_entities(&self) -> usize {
-        self.ledgers.crack_log.as_ref().map_or(0, |l| l.freed_entities)
+        self.freed_entities
     }
 
     /// U of the committed state at the checkpoint (mm).
@@ -445,7 +447,6 @@ pub fn capture_ref(
                 .collect(),
             rounds: l.rounds,
             time_s: l.time_s,
-            freed_entities: l.freed_entities,
         }),
         pending_ruptured: pending.ruptured.iter().map(|&e| refs.get(e)).collect(),
         pending_committed: pending.committed.iter().map(|&e| refs.get(e)).collect(),
@@ -486,6 +487,7 @@ pub fn capture_ref(
         ply_elements,
         interfaces,
         dynamic: dyn_states,
+        freed_entities: world.get_resource::<CrackLog>().map_or(0, |l| l.freed_entities),
         ledgers,
     })
 }
@@ -539,17 +541,24 @@ pub fn read(dir: &Path) -> Result<Checkpoint, CheckpointError> {
         });
     }
     let format = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
-    if format != FORMAT {
-        return Err(CheckpointError::Incompatible {
-            path,
-            message: format!("checkpoint format {format} (this afem reads format {FORMAT})"),
-        });
+    let ck: Checkpoint = match format {
+        FORMAT => options().with_limit(len).deserialize_from(r),
+        1 => {
+            // Format 1 is format 2 without the trailing count (u64, fixed-width): read as 0.
+            let mut bytes = Vec::new();
+            r.read_to_end(&mut bytes).map_err(|e| err(e.to_string()))?;
+            bytes.extend_from_slice(&0u64.to_le_bytes());
+            options().with_limit(len + 8).deserialize(&bytes)
+        }
+        _ => {
+            return Err(CheckpointError::Incompatible {
+                path,
+                message: format!("checkpoint format {format} (this afem reads formats 1 and {FORMAT})"),
+            })
+        }
     }
-    let ck: Checkpoint = options()
-        .with_limit(len)
-        .deserialize_from(r)
-        .map_err(|e| err(format!("damaged checkpoint: {e}")))?;
-    Ok(ck)
+    .map_err(|e| err(format!("damaged checkpoint: {e}")))?;
+    Ok(Checkpoint { format: FORMAT, ..ck })
 }
 
 /// Puts the saved state into `world`, freshly built from the same case by
@@ -706,7 +715,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
             insertions,
             rounds: log.rounds,
             time_s: log.time_s,
-            freed_entities: log.freed_entities,
+            freed_entities: ck.freed_entities,
         });
     }
     world.insert_resource(PendingDamage {

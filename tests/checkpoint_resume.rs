@@ -18,7 +18,8 @@
 //! Tolerance: exact. Every column of `history.csv` but the wall time, and `attempts.csv`,
 //! `patterns.jsonl` and `ruptures.csv` byte for byte; the summary's physical figures and work
 //! counters equal (one more symbolic analysis: the resumed run analyses its pattern once).
-//! Also: a finished run leaves no checkpoint; a folder without one, or with a damaged one, is an
+//! Also: a format-1 checkpoint (the first layout) reads with a freed-entity count of 0; a
+//! finished run leaves no checkpoint; a folder without one, or with a damaged one, is an
 //! error that names the file, not a panic; a resume may change the load schedule and the solver
 //! settings (here U_max, set to the checkpoint's U: the run ends there, its first k increments
 //! as they were) but not the model (an override of the mesh is refused, naming the field).
@@ -138,6 +139,18 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
         "{} entities freed before the checkpoint",
         ck.freed_entities()
     );
+    // A format-1 file (commit 142c7eb: format 2 without the trailing count of freed entities)
+    // reads as the same checkpoint with a count of 0.
+    let v1 = fresh_dir("v1");
+    std::fs::create_dir_all(&v1).expect("mkdir");
+    let mut bytes = std::fs::read(part.join(afem::checkpoint::FILE)).expect("checkpoint bytes");
+    bytes[8..12].copy_from_slice(&1u32.to_le_bytes());
+    bytes.truncate(bytes.len() - 8);
+    std::fs::write(v1.join(afem::checkpoint::FILE), &bytes).expect("write");
+    let ck1 = afem::checkpoint::read(&v1).expect("a format-1 checkpoint reads");
+    assert_eq!((ck1.increments, ck1.freed_entities()), (k, 0));
+    assert_eq!(ck1.stepper, ck.stepper);
+    let _ = std::fs::remove_dir_all(&v1);
     // The partial files hold the first k increments exactly.
     assert_eq!(history_without_time(&part)[..], history_without_time(&full)[..=k]);
 
