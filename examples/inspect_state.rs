@@ -5,9 +5,12 @@
 //! ghost-node sets (which ghosts are tied at tips, which have their own dofs), the cohesive
 //! segments (opening, damage) and the interface damage under the split.
 //!
-//! Run: `cargo run --release --example inspect_state` (set `AFEM_EXAMPLE_SHORT=1` for a quick run).
+//! Run: `cargo run --release --example inspect_state` (set `AFEM_EXAMPLE_SHORT=1` for a quick run),
+//! or `cargo run --release --example inspect_state -- OUT_DIR` to inspect the state saved in the
+//! `checkpoint.bin` of a stopped run (or of one that reached U_max) instead of running.
 //!
-//! 1. run the DNT baseline on a coarse mesh until a split and transverse cracks exist;
+//! 1. run the DNT baseline on a coarse mesh until a split and transverse cracks exist (or rebuild
+//!    the world of a checkpoint: `afem::checkpoint::world_from`);
 //! 2. list the crack instances with their elements and tips;
 //! 3. summarise each crack's ghost-node set;
 //! 4. print the most damaged cohesive segments and the delamination measures.
@@ -20,15 +23,31 @@ use afem::resources::History;
 use afem::run::{run_case, RunOptions};
 
 fn main() {
-    // Step 1: a short DNT run.
-    let short = std::env::var_os("AFEM_EXAMPLE_SHORT").is_some();
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
-    let mut case = CaseConfig::load(&path).expect("case");
-    case.mesh.element_size = if short { 0.4 } else { 0.2 };
-    case.load.max_displacement = 0.25;
-    case.load.increments = if short { 8 } else { 12 };
-    let mut o = run_case(&case, &RunOptions::in_memory(2), |_| {}).expect("run");
-    let w = &mut o.world;
+    // Step 1: a short DNT run, or the world saved in a run's checkpoint.
+    let mut world = if let Some(dir) = std::env::args_os().nth(1) {
+        let dir = std::path::PathBuf::from(dir);
+        let ck = match afem::checkpoint::read(&dir) {
+            Ok(ck) => ck,
+            Err(e) => {
+                eprintln!("inspect_state: {e}");
+                std::process::exit(2);
+            }
+        };
+        println!("the state of {} after increment {}", dir.display(), ck.increments);
+        afem::checkpoint::world_from(&ck, 2).unwrap_or_else(|e| {
+            eprintln!("inspect_state: {e}");
+            std::process::exit(2);
+        })
+    } else {
+        let short = std::env::var_os("AFEM_EXAMPLE_SHORT").is_some();
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+        let mut case = CaseConfig::load(&path).expect("case");
+        case.mesh.element_size = if short { 0.4 } else { 0.2 };
+        case.load.max_displacement = 0.25;
+        case.load.increments = if short { 8 } else { 12 };
+        run_case(&case, &RunOptions::in_memory(2), |_| {}).expect("run").world
+    };
+    let w = &mut world;
 
     // Step 2: crack instances.
     let mut q = w.query::<(bevy_ecs::entity::Entity, &CrackInstance)>();

@@ -561,6 +561,16 @@ pub fn read(dir: &Path) -> Result<Checkpoint, CheckpointError> {
     Ok(Checkpoint { format: FORMAT, ..ck })
 }
 
+/// The world of a checkpoint, to inspect (the cracks, their ghost-node sets, the integration
+/// points of a stopped run) without running anything: the model built from the saved case and the
+/// saved state restored into it. The outputs are not opened.
+pub fn world_from(ck: &Checkpoint, threads: usize) -> Result<World, String> {
+    let case = ck.case().map_err(|e| e.to_string())?;
+    let (mut world, _) = crate::model::build_world(&case, threads).map_err(|e| e.to_string())?;
+    restore(&mut world, ck)?;
+    Ok(world)
+}
+
 /// Puts the saved state into `world`, freshly built from the same case by
 /// [`crate::model::build_world`] (and with nothing run on it yet).
 pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {

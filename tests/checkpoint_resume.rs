@@ -139,6 +139,27 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
         "{} entities freed before the checkpoint",
         ck.freed_entities()
     );
+    // The checkpoint's world holds the stopped run's crack network, entity by entity.
+    {
+        use afem::components::{CrackInstance, GhostNodeSet};
+        let mut restored = afem::checkpoint::world_from(&ck, 2).expect("world from the checkpoint");
+        let mut stopped = p.world;
+        let cracks = |w: &mut bevy_ecs::world::World| {
+            let mut v: Vec<(usize, Vec<usize>, usize)> = w
+                .query::<&CrackInstance>()
+                .iter(w)
+                .map(|c| {
+                    let ghosts = w.get::<GhostNodeSet>(c.ghosts).map_or(0, |g| g.nodes.len());
+                    (c.ply_index, c.quads.clone(), ghosts)
+                })
+                .collect();
+            v.sort();
+            v
+        };
+        let (a, b) = (cracks(&mut stopped), cracks(&mut restored));
+        assert!(!a.is_empty(), "the stopped run has cracks");
+        assert_eq!(a, b, "crack instances (ply, quads, ghost nodes) of the restored world");
+    }
     // A format-1 file (commit 142c7eb: format 2 without the trailing count of freed entities)
     // reads as the same checkpoint with a count of 0.
     let v1 = fresh_dir("v1");
