@@ -274,7 +274,7 @@ impl Checkpoint {
     }
 
     /// U of the committed state at the checkpoint (mm).
-    pub fn stepper_committed_displacement(&self) -> f64 {
+    pub fn committed_displacement_mm(&self) -> f64 {
         self.ledgers.load.committed
     }
 }
@@ -345,6 +345,12 @@ pub fn capture_ref(
         to_ref.insert(e, EntityRef::Dynamic(k));
     }
     let refs = Refs { to_ref };
+    // A component every element of its kind carries (built by `build_world`).
+    fn required<T: Component + Clone>(w: bevy_ecs::world::EntityRef<'_>, what: &str) -> Result<T, String> {
+        w.get::<T>()
+            .cloned()
+            .ok_or_else(|| format!("checkpoint: {what} {:?} has no {}", w.id(), std::any::type_name::<T>()))
+    }
     let missing = |what: &str, e: Entity| format!("checkpoint: {what} {e:?} has no state");
     let mut ply_elements = Vec::with_capacity(topo.ply_elements.iter().map(Vec::len).sum());
     for row in &topo.ply_elements {
@@ -359,14 +365,8 @@ pub fn capture_ref(
                 edges: c.edges,
             });
             ply_elements.push(PlyElementState {
-                dofs: w
-                    .get::<ElementDofs>()
-                    .cloned()
-                    .ok_or_else(|| missing("ply element", e))?,
-                integration: w
-                    .get::<PlyIntegration>()
-                    .cloned()
-                    .ok_or_else(|| missing("ply element", e))?,
+                dofs: required(w, "ply element")?,
+                integration: required(w, "ply element")?,
                 average: w.get::<ElementAverage>().copied().unwrap_or_default(),
                 index: w.get::<InitiationIndex>().copied().unwrap_or_default(),
                 energy: w.get::<EnergyState>().copied().unwrap_or_default(),
@@ -380,14 +380,8 @@ pub fn capture_ref(
         for &e in row {
             let w = world.get_entity(e).map_err(|_| missing("interface element", e))?;
             interfaces.push(InterfaceState {
-                dofs: w
-                    .get::<ElementDofs>()
-                    .cloned()
-                    .ok_or_else(|| missing("interface element", e))?,
-                points: w
-                    .get::<InterfacePoints>()
-                    .cloned()
-                    .ok_or_else(|| missing("interface element", e))?,
+                dofs: required(w, "interface element")?,
+                points: required(w, "interface element")?,
                 energy: w.get::<EnergyState>().copied().unwrap_or_default(),
             });
         }
@@ -571,6 +565,14 @@ pub fn world_from(ck: &Checkpoint, threads: usize) -> Result<World, String> {
     Ok(world)
 }
 
+/// A zeroed local system for `n` dofs (the kernels fill it at the first evaluation).
+fn local_system(n: usize) -> LocalSystem {
+    LocalSystem {
+        k: vec![0.0; n * n],
+        f: vec![0.0; n],
+    }
+}
+
 /// Puts the saved state into `world`, freshly built from the same case by
 /// [`crate::model::build_world`] (and with nothing run on it yet).
 pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
@@ -639,10 +641,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
                 s.points.clone(),
                 s.dofs.clone(),
                 ScatterSlots::default(),
-                LocalSystem {
-                    k: vec![0.0; n * n],
-                    f: vec![0.0; n],
-                },
+                local_system(n),
                 s.energy,
             ));
         }
@@ -661,10 +660,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
                 s.index,
                 s.energy,
                 s.rupture,
-                LocalSystem {
-                    k: vec![0.0; n * n],
-                    f: vec![0.0; n],
-                },
+                local_system(n),
             ));
             if let Some(c) = &s.cut {
                 let cut = CutElement {
@@ -685,15 +681,9 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
             let s = &ck.interfaces[k];
             k += 1;
             let n = s.dofs.0.len();
-            world.entity_mut(e).insert((
-                s.dofs.clone(),
-                s.points.clone(),
-                s.energy,
-                LocalSystem {
-                    k: vec![0.0; n * n],
-                    f: vec![0.0; n],
-                },
-            ));
+            world
+                .entity_mut(e)
+                .insert((s.dofs.clone(), s.points.clone(), s.energy, local_system(n)));
         }
     }
     let l = &ck.ledgers;

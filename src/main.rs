@@ -45,15 +45,8 @@ enum Command {
         /// Output folder (default out/<case name>/).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Threads for the element kernels (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Do not write the Rerun recording.
-        #[arg(long)]
-        no_rerun: bool,
+        #[command(flatten)]
+        flags: RunFlags,
         /// Override load.increments (e.g. a shortened run).
         #[arg(long)]
         increments: Option<usize>,
@@ -68,13 +61,6 @@ enum Command {
         /// `case.toml` a run writes; `--set name=NAME` renames the run and its output folder).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
-        /// Write the restart file checkpoint.bin after a converged increment at most every this
-        /// many seconds (0: after every increment), and on Ctrl-C; `afem resume OUT` goes on from it.
-        #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
-        checkpoint_interval: f64,
-        /// Write no restart file.
-        #[arg(long)]
-        no_checkpoint: bool,
     },
     /// Resume a stopped run (interrupted, killed) from the checkpoint.bin in its output folder:
     /// the files are cut back to the checkpoint and continued; the recording of the rest goes to
@@ -82,21 +68,8 @@ enum Command {
     Resume {
         /// The run's output folder (holding checkpoint.bin).
         out: PathBuf,
-        /// Threads for the element kernels (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Do not write the Rerun recording.
-        #[arg(long)]
-        no_rerun: bool,
-        /// As for `run`.
-        #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
-        checkpoint_interval: f64,
-        /// Write no restart file.
-        #[arg(long)]
-        no_checkpoint: bool,
+        #[command(flatten)]
+        flags: RunFlags,
         /// Change how the rest is solved: a field under `solver.` or `load.` (as `run --set`),
         /// e.g. `--set solver.max_iterations=40` for a run that stopped without convergence.
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -138,6 +111,41 @@ enum Command {
         /// Case file (TOML).
         case: PathBuf,
     },
+}
+
+/// The options `run` and `resume` share: threads, progress bar, recording, restart files.
+#[derive(clap::Args)]
+struct RunFlags {
+    /// Threads for the element kernels (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Do not write the Rerun recording.
+    #[arg(long)]
+    no_rerun: bool,
+    /// Write the restart file checkpoint.bin after a converged increment at most every this
+    /// many seconds (0: after every increment), and on Ctrl-C; `afem resume OUT` goes on from it.
+    #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
+    checkpoint_interval: f64,
+    /// Write no restart file.
+    #[arg(long)]
+    no_checkpoint: bool,
+}
+
+impl RunFlags {
+    /// The run options for output folder `out`.
+    fn options(&self, out: &std::path::Path) -> RunOptions {
+        RunOptions {
+            out_dir: Some(out.to_path_buf()),
+            threads: self
+                .threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+            rerun: !self.no_rerun,
+            checkpoint_interval_s: (!self.no_checkpoint).then_some(self.checkpoint_interval.max(0.0)),
+        }
+    }
 }
 
 const EXIT_INPUT: u8 = 2;
@@ -294,15 +302,11 @@ fn main() -> ExitCode {
         Command::Run {
             case,
             out,
-            threads,
-            quiet,
-            no_rerun,
+            flags,
             increments,
             max_displacement,
             element_size,
             sets,
-            checkpoint_interval,
-            no_checkpoint,
         } => {
             // The shortening flags are overrides like `--set`, applied after it, through the same
             // path (one validation, errors naming the override).
@@ -321,30 +325,16 @@ fn main() -> ExitCode {
                     return ExitCode::from(EXIT_INPUT);
                 }
             };
-            let threads = threads.unwrap_or_else(default_threads);
             let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&case.name));
             let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
-            let bar = progress_bar(quiet);
+            let bar = progress_bar(flags.quiet);
             let umax = case.load.max_displacement;
-            let opts = RunOptions {
-                out_dir: Some(out_dir.clone()),
-                threads,
-                rerun: !no_rerun,
-                checkpoint_interval_s: checkpoint_policy(checkpoint_interval, no_checkpoint),
-            };
+            let opts = flags.options(&out_dir);
             let result = run_case(&case, &opts, |w| show_increment(&bar, w, umax));
             bar.finish_and_clear();
             report_run(result, &case, &out_dir)
         }
-        Command::Resume {
-            out,
-            threads,
-            quiet,
-            no_rerun,
-            checkpoint_interval,
-            no_checkpoint,
-            sets,
-        } => {
+        Command::Resume { out, flags, sets } => {
             let fail = |e: &dyn std::fmt::Display| {
                 eprintln!("afem: {e}");
                 ExitCode::from(EXIT_INPUT)
@@ -361,7 +351,7 @@ fn main() -> ExitCode {
                 "resuming {} from increment {} (U = {:.4} mm, {:.0} s into the run) in {}",
                 case.name,
                 ck.increments,
-                ck.stepper_committed_displacement(),
+                ck.committed_displacement_mm(),
                 ck.elapsed_s,
                 out.display()
             );
@@ -372,30 +362,15 @@ fn main() -> ExitCode {
                 );
             }
             let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
-            let bar = progress_bar(quiet);
+            let bar = progress_bar(flags.quiet);
             let umax = case.load.max_displacement;
-            let opts = RunOptions {
-                out_dir: Some(out.clone()),
-                threads: threads.unwrap_or_else(default_threads),
-                rerun: !no_rerun,
-                checkpoint_interval_s: checkpoint_policy(checkpoint_interval, no_checkpoint),
-            };
+            let opts = flags.options(&out);
             let result =
                 afem::run::resume_case_with(&out, &ck, &case, &opts, |_| {}, |w| show_increment(&bar, w, umax));
             bar.finish_and_clear();
             report_run(result, &case, &out)
         }
     }
-}
-
-/// All cores.
-fn default_threads() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
-}
-
-/// The checkpoint option of `run` and `resume`.
-fn checkpoint_policy(interval_s: f64, off: bool) -> Option<f64> {
-    (!off).then_some(interval_s.max(0.0))
 }
 
 /// The progress bar on stderr (hidden with `--quiet`).

@@ -185,7 +185,7 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
         let e = e.expect("entry");
         std::fs::copy(e.path(), copy.join(e.file_name())).expect("copy");
     }
-    let stop_here = format!("load.max_displacement={:?}", ck.stepper_committed_displacement());
+    let stop_here = format!("load.max_displacement={:?}", ck.committed_displacement_mm());
     let shorter = ck
         .case_with(std::slice::from_ref(&stop_here))
         .expect("a load override is allowed");
