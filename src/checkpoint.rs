@@ -24,6 +24,7 @@
 //! written to a temporary file and renamed, so a run killed while writing leaves the previous
 //! checkpoint.
 
+use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
@@ -88,43 +89,43 @@ pub enum EntityRef {
 
 /// State of a ply element.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-struct PlyElementState {
-    dofs: ElementDofs,
-    integration: PlyIntegration,
+struct PlyElementState<'a> {
+    dofs: Cow<'a, ElementDofs>,
+    integration: Cow<'a, PlyIntegration>,
     average: ElementAverage,
     index: InitiationIndex,
     energy: EnergyState,
     rupture: FibreRupture,
-    cut: Option<CutState>,
+    cut: Option<CutState<'a>>,
 }
 
 /// [`CutElement`] with its links as [`EntityRef`]s.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-struct CutState {
+struct CutState<'a> {
     crack: EntityRef,
     segment: EntityRef,
     side: [i8; 4],
     split: usize,
-    poly: [Vec<[f64; 2]>; 2],
+    poly: Cow<'a, [Vec<[f64; 2]>; 2]>,
     edges: [usize; 2],
 }
 
 /// State of an interface element.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-struct InterfaceState {
-    dofs: ElementDofs,
-    points: InterfacePoints,
+struct InterfaceState<'a> {
+    dofs: Cow<'a, ElementDofs>,
+    points: Cow<'a, InterfacePoints>,
     energy: EnergyState,
 }
 
 /// [`CrackInstance`] with its links as [`EntityRef`]s.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-struct CrackState {
+struct CrackState<'a> {
     ply: EntityRef,
     ply_index: usize,
     kind: CrackKind,
     elements: Vec<EntityRef>,
-    quads: Vec<usize>,
+    quads: Cow<'a, [usize]>,
     tips: [CrackTip; 2],
     ghosts: EntityRef,
     born_increment: usize,
@@ -132,15 +133,15 @@ struct CrackState {
 
 /// [`GhostNodeSet`] with its link as an [`EntityRef`].
 #[derive(Clone, Debug, Serialize, Deserialize)]
-struct GhostState {
+struct GhostState<'a> {
     crack: Option<EntityRef>,
-    nodes: BTreeMap<usize, GhostNode>,
+    nodes: Cow<'a, BTreeMap<usize, GhostNode>>,
 }
 
 /// A cohesive segment entity: [`CohesiveSegment`] (links as [`EntityRef`]s), its points, dofs and
 /// energies.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-struct SegmentState {
+struct SegmentState<'a> {
     element: EntityRef,
     crack: EntityRef,
     ply_index: usize,
@@ -149,18 +150,18 @@ struct SegmentState {
     normal: [f64; 2],
     tangent: [f64; 2],
     thickness: f64,
-    points: SegmentPoints,
-    dofs: ElementDofs,
+    points: Cow<'a, SegmentPoints>,
+    dofs: Cow<'a, ElementDofs>,
     energy: EnergyState,
 }
 
 /// An entity spawned by augmentation, with whichever of its components exist (none for a crack
 /// merged into another).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
-struct DynamicState {
-    crack: Option<CrackState>,
-    ghosts: Option<GhostState>,
-    segment: Option<SegmentState>,
+struct DynamicState<'a> {
+    crack: Option<CrackState<'a>>,
+    ghosts: Option<GhostState<'a>>,
+    segment: Option<SegmentState<'a>>,
 }
 
 /// [`CrackLog`] with its crack links as [`EntityRef`]s.
@@ -173,22 +174,22 @@ struct CrackLogState {
 
 /// Run-level counters and ledgers (resources).
 #[derive(Clone, Debug, Serialize, Deserialize)]
-struct Ledgers {
+struct Ledgers<'a> {
     load: LoadState,
-    equilibrium: Equilibrium,
+    equilibrium: Cow<'a, Equilibrium>,
     timers: StageTimers,
-    measures: Measures,
-    history: History,
+    measures: Cow<'a, Measures>,
+    history: Cow<'a, History>,
     /// The fields of [`Measures`] its serialization skips (prescribed forces, conjugate load),
     /// for `measures` and then each history row.
-    skipped: Vec<(Vec<(usize, f64)>, f64)>,
+    skipped: Vec<(Cow<'a, [(usize, f64)]>, f64)>,
     crack_log: Option<CrackLogState>,
     pending_ruptured: Vec<EntityRef>,
     pending_committed: Vec<EntityRef>,
     damage_changed: DamageChanged,
     last_residual: LastResidual,
     stalled: StalledIncrements,
-    best: BestIterate,
+    best: Cow<'a, BestIterate>,
     cycles: CycleSavings,
     extrapolations: SecantExtrapolations,
     runaways: RunawayIterates,
@@ -205,9 +206,11 @@ struct Ledgers {
     tangent_scatters: usize,
 }
 
-/// The contents of `checkpoint.bin`.
+/// The contents of `checkpoint.bin`: borrowed from the world when written ([`capture_ref`], so
+/// that a checkpoint of a large model does not hold a second copy of its state), owned when read
+/// ([`read`], `Checkpoint<'static>`). Both serialize the same bytes.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Checkpoint {
+pub struct Checkpoint<'a> {
     /// [`FORMAT`].
     pub format: u32,
     /// The afem version that wrote it.
@@ -227,17 +230,17 @@ pub struct Checkpoint {
     pub files: Vec<(String, u64)>,
     /// Shape of the model: plies, quads, interfaces (checked on restore).
     shape: [usize; 3],
-    dofs: Dofs,
-    ply_elements: Vec<PlyElementState>,
-    interfaces: Vec<InterfaceState>,
-    dynamic: Vec<DynamicState>,
-    ledgers: Ledgers,
+    dofs: Cow<'a, Dofs>,
+    ply_elements: Vec<PlyElementState<'a>>,
+    interfaces: Vec<InterfaceState<'a>>,
+    dynamic: Vec<DynamicState<'a>>,
+    ledgers: Ledgers<'a>,
     /// [`CrackLog::freed_entities`] at the checkpoint (last, so that a format-1 file, which
     /// lacks it, reads as format 2 with 0 appended).
     freed_entities: usize,
 }
 
-impl Checkpoint {
+impl Checkpoint<'_> {
     /// The case it was written for (parsed from [`Checkpoint::case_toml`]).
     pub fn case(&self) -> Result<crate::config::CaseConfig, crate::config::ConfigError> {
         crate::config::CaseConfig::from_toml_str(&self.case_toml, &self.case_source)
@@ -318,12 +321,12 @@ fn dynamic_entities(world: &World, topo: &Topology) -> Vec<Entity> {
 
 /// Captures the committed state of `world` (call where the stepper is between attempts:
 /// [`crate::pipeline::run_load_steps_from`]'s checkpoint hook).
-pub fn capture_ref(
-    world: &World,
+pub fn capture_ref<'w>(
+    world: &'w World,
     stepper: &Stepper,
     files: Vec<(String, u64)>,
     elapsed_s: f64,
-) -> Result<Checkpoint, String> {
+) -> Result<Checkpoint<'w>, String> {
     let case = world.resource::<Case>().0.clone();
     let topo = world.resource::<Topology>().clone();
     let mut to_ref = BTreeMap::new();
@@ -346,9 +349,9 @@ pub fn capture_ref(
     }
     let refs = Refs { to_ref };
     // A component every element of its kind carries (built by `build_world`).
-    fn required<T: Component + Clone>(w: bevy_ecs::world::EntityRef<'_>, what: &str) -> Result<T, String> {
+    fn required<'w, T: Component + Clone>(w: bevy_ecs::world::EntityRef<'w>, what: &str) -> Result<Cow<'w, T>, String> {
         w.get::<T>()
-            .cloned()
+            .map(Cow::Borrowed)
             .ok_or_else(|| format!("checkpoint: {what} {:?} has no {}", w.id(), std::any::type_name::<T>()))
     }
     let missing = |what: &str, e: Entity| format!("checkpoint: {what} {e:?} has no state");
@@ -361,7 +364,7 @@ pub fn capture_ref(
                 segment: refs.get(c.segment),
                 side: c.side,
                 split: c.split,
-                poly: c.poly.clone(),
+                poly: Cow::Borrowed(&c.poly),
                 edges: c.edges,
             });
             ply_elements.push(PlyElementState {
@@ -394,14 +397,14 @@ pub fn capture_ref(
             ply_index: c.ply_index,
             kind: c.kind,
             elements: c.elements.iter().map(|&x| refs.get(x)).collect(),
-            quads: c.quads.clone(),
+            quads: Cow::Borrowed(&c.quads[..]),
             tips: c.tips,
             ghosts: refs.get(c.ghosts),
             born_increment: c.born_increment,
         });
         let ghosts = w.get::<GhostNodeSet>().map(|g| GhostState {
             crack: g.crack.map(|c| refs.get(c)),
-            nodes: g.nodes.clone(),
+            nodes: Cow::Borrowed(&g.nodes),
         });
         let segment = match (w.get::<CohesiveSegment>(), w.get::<SegmentPoints>()) {
             (Some(s), Some(p)) => Some(SegmentState {
@@ -413,8 +416,10 @@ pub fn capture_ref(
                 normal: s.normal,
                 tangent: s.tangent,
                 thickness: s.thickness,
-                points: p.clone(),
-                dofs: w.get::<ElementDofs>().cloned().unwrap_or_default(),
+                points: Cow::Borrowed(p),
+                dofs: w
+                    .get::<ElementDofs>()
+                    .map_or_else(|| Cow::Owned(ElementDofs::default()), Cow::Borrowed),
                 energy: w.get::<EnergyState>().copied().unwrap_or_default(),
             }),
             _ => None,
@@ -425,13 +430,13 @@ pub fn capture_ref(
     let pending = world.resource::<PendingDamage>();
     let ledgers = Ledgers {
         load: *world.resource::<LoadState>(),
-        equilibrium: world.resource::<Equilibrium>().clone(),
+        equilibrium: Cow::Borrowed(world.resource::<Equilibrium>()),
         timers: *world.resource::<StageTimers>(),
-        measures: world.resource::<Measures>().clone(),
-        history: world.resource::<History>().clone(),
+        measures: Cow::Borrowed(world.resource::<Measures>()),
+        history: Cow::Borrowed(world.resource::<History>()),
         skipped: std::iter::once(world.resource::<Measures>())
             .chain(world.resource::<History>().rows.iter())
-            .map(|m| (m.prescribed_forces.clone(), m.conjugate_load_n))
+            .map(|m| (Cow::Borrowed(&m.prescribed_forces[..]), m.conjugate_load_n))
             .collect(),
         crack_log: world.get_resource::<CrackLog>().map(|l| CrackLogState {
             insertions: l
@@ -447,7 +452,7 @@ pub fn capture_ref(
         damage_changed: *world.resource::<DamageChanged>(),
         last_residual: *world.resource::<LastResidual>(),
         stalled: *world.resource::<StalledIncrements>(),
-        best: world.resource::<BestIterate>().clone(),
+        best: Cow::Borrowed(world.resource::<BestIterate>()),
         cycles: *world.resource::<CycleSavings>(),
         extrapolations: *world.resource::<SecantExtrapolations>(),
         runaways: *world.resource::<RunawayIterates>(),
@@ -477,7 +482,7 @@ pub fn capture_ref(
             topo.ply_elements.first().map_or(0, Vec::len),
             topo.interfaces.len(),
         ],
-        dofs: world.resource::<Dofs>().clone(),
+        dofs: Cow::Borrowed(world.resource::<Dofs>()),
         ply_elements,
         interfaces,
         dynamic: dyn_states,
@@ -516,7 +521,7 @@ pub fn write(dir: &Path, ck: &Checkpoint) -> std::io::Result<()> {
 }
 
 /// Reads `dir/checkpoint.bin`.
-pub fn read(dir: &Path) -> Result<Checkpoint, CheckpointError> {
+pub fn read(dir: &Path) -> Result<Checkpoint<'static>, CheckpointError> {
     use bincode::Options;
     use std::io::Read;
     let path = dir.join(FILE);
@@ -535,7 +540,7 @@ pub fn read(dir: &Path) -> Result<Checkpoint, CheckpointError> {
         });
     }
     let format = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
-    let ck: Checkpoint = match format {
+    let ck: Checkpoint<'static> = match format {
         FORMAT => options().with_limit(len).deserialize_from(r),
         1 => {
             // Format 1 is format 2 without the trailing count (u64, fixed-width): read as 0.
@@ -610,7 +615,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
                 ply_index: c.ply_index,
                 kind: c.kind,
                 elements: c.elements.iter().map(|&x| resolve(x)).collect::<Result<_, _>>()?,
-                quads: c.quads.clone(),
+                quads: c.quads.to_vec(),
                 tips: c.tips,
                 ghosts: resolve(c.ghosts)?,
                 born_increment: c.born_increment,
@@ -620,7 +625,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
         if let Some(g) = &d.ghosts {
             let gs = GhostNodeSet {
                 crack: g.crack.map(resolve).transpose()?,
-                nodes: g.nodes.clone(),
+                nodes: g.nodes.clone().into_owned(),
             };
             world.entity_mut(e).insert(gs);
         }
@@ -638,8 +643,8 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
             };
             world.entity_mut(e).insert((
                 seg,
-                s.points.clone(),
-                s.dofs.clone(),
+                s.points.clone().into_owned(),
+                s.dofs.clone().into_owned(),
                 ScatterSlots::default(),
                 local_system(n),
                 s.energy,
@@ -654,8 +659,8 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
             let n = s.dofs.0.len();
             let mut em = world.entity_mut(e);
             em.insert((
-                s.dofs.clone(),
-                s.integration.clone(),
+                s.dofs.clone().into_owned(),
+                s.integration.clone().into_owned(),
                 s.average,
                 s.index,
                 s.energy,
@@ -668,7 +673,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
                     segment: resolve(c.segment)?,
                     side: c.side,
                     split: c.split,
-                    poly: c.poly.clone(),
+                    poly: c.poly.clone().into_owned(),
                     edges: c.edges,
                 };
                 world.entity_mut(e).insert(cut);
@@ -681,18 +686,21 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
             let s = &ck.interfaces[k];
             k += 1;
             let n = s.dofs.0.len();
-            world
-                .entity_mut(e)
-                .insert((s.dofs.clone(), s.points.clone(), s.energy, local_system(n)));
+            world.entity_mut(e).insert((
+                s.dofs.clone().into_owned(),
+                s.points.clone().into_owned(),
+                s.energy,
+                local_system(n),
+            ));
         }
     }
     let l = &ck.ledgers;
-    world.insert_resource(ck.dofs.clone());
+    world.insert_resource(ck.dofs.clone().into_owned());
     world.insert_resource(l.load);
-    world.insert_resource(l.equilibrium.clone());
+    world.insert_resource(l.equilibrium.clone().into_owned());
     world.insert_resource(l.timers);
-    let mut measures = l.measures.clone();
-    let mut history = l.history.clone();
+    let mut measures = l.measures.clone().into_owned();
+    let mut history = l.history.clone().into_owned();
     if l.skipped.len() != history.rows.len() + 1 {
         return Err("checkpoint: the skipped measure fields do not match the history".into());
     }
@@ -700,7 +708,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
         .chain(history.rows.iter_mut())
         .zip(&l.skipped)
     {
-        m.prescribed_forces = forces.clone();
+        m.prescribed_forces = forces.to_vec();
         m.conjugate_load_n = *p;
     }
     world.insert_resource(measures);
@@ -733,7 +741,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
     world.insert_resource(l.damage_changed);
     world.insert_resource(l.last_residual);
     world.insert_resource(l.stalled);
-    world.insert_resource(l.best.clone());
+    world.insert_resource(l.best.clone().into_owned());
     world.insert_resource(l.cycles);
     world.insert_resource(l.extrapolations);
     world.insert_resource(l.runaways);
