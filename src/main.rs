@@ -80,7 +80,7 @@ enum Command {
     Validate {
         /// The run's output folder (holding summary.json and history.csv).
         out: PathBuf,
-        /// Targets file (default assets/reference/dnt_targets.toml of the source tree).
+        /// Targets file (default: the built-in copy of assets/reference/dnt_targets.toml).
         #[arg(long)]
         targets: Option<PathBuf>,
     },
@@ -162,8 +162,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Validate { out, targets } => {
-            let targets = targets.unwrap_or_else(afem::validate::default_targets);
-            match afem::validate::validate_dir(&out, &targets) {
+            let report = match &targets {
+                Some(t) => afem::validate::validate_dir(&out, t),
+                None => afem::validate::validate_dir_builtin(&out),
+            };
+            match report {
                 Ok(r) => {
                     say_raw!("{}", afem::validate::markdown(&r));
                     say!("wrote {}", out.join("validation.md").display());
@@ -416,9 +419,8 @@ fn report_run(
                 out_dir.display()
             );
             // DNT runs: the validation table and plots, also for a stopped run.
-            let targets = afem::validate::default_targets();
-            if matches!(case.geometry, afem::config::GeometryConfig::Dnt { .. }) && targets.exists() {
-                match afem::validate::validate_dir(out_dir, &targets) {
+            if matches!(case.geometry, afem::config::GeometryConfig::Dnt { .. }) {
+                match afem::validate::validate_dir_builtin(out_dir) {
                     Ok(r) => say_raw!("{}", afem::validate::markdown(&r)),
                     Err(e) => eprintln!("afem: validation report: {e}"),
                 }

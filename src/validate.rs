@@ -208,20 +208,38 @@ fn within(v: f64, r: [f64; 2]) -> bool {
     v >= r[0] && v <= r[1]
 }
 
-/// The default targets file of the repository.
+/// The default targets file of the repository (`assets/reference/dnt_targets.toml` of the source
+/// tree the binary was built from; it need not exist where the binary runs: [`BUILTIN_TARGETS`]).
 pub fn default_targets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/reference/dnt_targets.toml")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(BUILTIN_TARGETS_PATH)
 }
 
-/// Builds the report of the run in `out` against `targets`, writes `validation.md` and the plots
-/// into `out`, and returns the report.
+/// Where [`BUILTIN_TARGETS`] comes from, relative to the source tree.
+pub const BUILTIN_TARGETS_PATH: &str = "assets/reference/dnt_targets.toml";
+
+/// The DNT targets, compiled into the binary: a run validates itself wherever it runs (an
+/// installed or copied `afem`, a moved or deleted source tree), not only beside its sources.
+pub const BUILTIN_TARGETS: &str = include_str!("../assets/reference/dnt_targets.toml");
+
+/// Builds the report of the run in `out` against the targets file `targets`, writes
+/// `validation.md` and the plots into `out`, and returns the report.
 pub fn validate_dir(out: &Path, targets: &Path) -> Result<ValidationReport, ValidateError> {
-    let tpath = targets.to_path_buf();
-    let ttext = std::fs::read_to_string(&tpath).map_err(|source| ValidateError::Io {
-        path: tpath.clone(),
+    let ttext = std::fs::read_to_string(targets).map_err(|source| ValidateError::Io {
+        path: targets.to_path_buf(),
         source,
     })?;
-    let t: toml::Table = toml::from_str(&ttext).map_err(|e| ValidateError::Format {
+    validate_dir_with(out, &ttext, targets)
+}
+
+/// [`validate_dir`] against the built-in targets ([`BUILTIN_TARGETS`]).
+pub fn validate_dir_builtin(out: &Path) -> Result<ValidationReport, ValidateError> {
+    validate_dir_with(out, BUILTIN_TARGETS, Path::new(BUILTIN_TARGETS_PATH))
+}
+
+/// [`validate_dir`] against targets given as TOML text; `label` names them in errors.
+pub fn validate_dir_with(out: &Path, ttext: &str, label: &Path) -> Result<ValidationReport, ValidateError> {
+    let tpath = label.to_path_buf();
+    let t: toml::Table = toml::from_str(ttext).map_err(|e| ValidateError::Format {
         path: tpath.clone(),
         message: e.to_string(),
     })?;

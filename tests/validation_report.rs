@@ -12,13 +12,14 @@
 //! * the plots exist, are SVG documents, and hold the experimental strength band;
 //! * `patterns.jsonl` has one line per increment, the last with one segment per cut element,
 //!   and the three crack-pattern plots exist;
-//! * a missing or short history gives an error naming the file, never a panic.
+//! * a missing or short history gives an error naming the file, never a panic;
+//! * the targets compiled into the binary give the same table as the repository's file.
 
 use std::path::Path;
 
 use afem::config::CaseConfig;
 use afem::run::{run_case, RunOptions};
-use afem::validate::{default_targets, validate_dir, HistoryTable, ValidateError};
+use afem::validate::{default_targets, markdown, validate_dir, validate_dir_builtin, HistoryTable, ValidateError};
 
 #[test]
 fn report_of_a_stopped_run() {
@@ -35,6 +36,10 @@ fn report_of_a_stopped_run() {
     assert!(o.termination.is_success());
     let r = validate_dir(&dir, &default_targets()).unwrap();
     assert!(!r.ultimate_failure_reached, "U = 0.2 mm is far below failure");
+    // The targets compiled into the binary (what `afem run` validates against wherever it runs)
+    // are the repository's file: the same table.
+    let builtin = validate_dir_builtin(&dir).unwrap();
+    assert_eq!(markdown(&builtin), markdown(&r));
     let row = |q: &str| {
         r.checks
             .iter()
