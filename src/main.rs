@@ -215,7 +215,7 @@ fn main() -> ExitCode {
                 }
             };
             let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&study.config.name));
-            let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
+            catch_ctrl_c();
             let n = study.config.variants.len();
             say!(
                 "study {}: {n} variants of {}, {} at a time, threads per run: {}",
@@ -329,7 +329,7 @@ fn main() -> ExitCode {
                 }
             };
             let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&case.name));
-            let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
+            catch_ctrl_c();
             let bar = progress_bar(flags.quiet);
             let umax = case.load.max_displacement;
             let opts = flags.options(&out_dir);
@@ -364,7 +364,7 @@ fn main() -> ExitCode {
                     ck.freed_entities()
                 );
             }
-            let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
+            catch_ctrl_c();
             let bar = progress_bar(flags.quiet);
             let umax = case.load.max_displacement;
             let opts = flags.options(&out);
@@ -374,6 +374,12 @@ fn main() -> ExitCode {
             report_run(result, &case, &out)
         }
     }
+}
+
+/// Ctrl-C stops the run (or study) at the next increment boundary, keeping what it computed
+/// (`afem::pipeline::INTERRUPTED`).
+fn catch_ctrl_c() {
+    let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
 }
 
 /// The progress bar on stderr (hidden with `--quiet`).
