@@ -376,8 +376,9 @@ fn main() -> ExitCode {
     }
 }
 
-/// Ctrl-C stops the run (or study) at the next increment boundary, keeping what it computed
-/// (`afem::pipeline::INTERRUPTED`).
+/// Ctrl-C stops the run (or study) within one Newton iteration: the attempt in progress is
+/// abandoned and undone, and the run ends at its last converged increment, keeping what it
+/// computed and writing the checkpoint there (`afem::pipeline::INTERRUPTED`).
 fn catch_ctrl_c() {
     let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
 }

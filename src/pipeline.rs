@@ -287,8 +287,107 @@ fn first_dissipation_step(world: &World, case: &CaseConfig) -> f64 {
     secant.max(1e-3 * w).max(1e-12)
 }
 
-/// Set by a Ctrl-C handler; the load stepper stops cleanly at the next increment boundary.
+/// Set by a Ctrl-C handler. The attempt in progress is abandoned at its next Newton iteration
+/// and rolled back as if it had not been started ([`AttemptLedgers`]), and the stepper stops at
+/// the last converged increment, writing the checkpoint there: a resumed run redoes the
+/// abandoned attempt and goes on as the uninterrupted run would have.
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// The run-level ledgers an attempt changes besides the model state that
+/// [`rollback_attempt`] restores: its work counters (Newton iterations in the stepper's
+/// rules, assemblies, factorizations, chord steps, cycles, runaways, retries), the solver's
+/// residual scale, the crack log's rounds and freed entities, the load state and the trial
+/// displacements. An attempt abandoned on interruption restores them, so that the checkpoint
+/// written after it is the one the uninterrupted run would have written before the attempt;
+/// only the clocks keep the time it ran.
+struct AttemptLedgers {
+    load: LoadState,
+    equilibrium: Equilibrium,
+    last_residual: systems::solve::LastResidual,
+    stalled: systems::solve::StalledIncrements,
+    best: systems::solve::BestIterate,
+    cycles: systems::solve::CycleSavings,
+    extrapolations: systems::solve::SecantExtrapolations,
+    runaways: systems::solve::RunawayIterates,
+    retry_drag: systems::solve::RunawayRetryDrag,
+    drag_retries: systems::solve::DragRetries,
+    chords: systems::solve::ChordSteps,
+    damage_changed: systems::solve::DamageChanged,
+    tangent_mode: TangentMode,
+    counters: crate::solver::SolverCounters,
+    pattern_builds: usize,
+    assemblies: usize,
+    tangent_scatters: usize,
+    crack_rounds: Option<(usize, usize)>,
+    u: Vec<f64>,
+}
+
+impl AttemptLedgers {
+    fn save(world: &World) -> Self {
+        let sys = world.resource::<GlobalSystem>();
+        Self {
+            load: *world.resource::<LoadState>(),
+            equilibrium: world.resource::<Equilibrium>().clone(),
+            last_residual: *world.resource::<systems::solve::LastResidual>(),
+            stalled: *world.resource::<systems::solve::StalledIncrements>(),
+            best: world.resource::<systems::solve::BestIterate>().clone(),
+            cycles: *world.resource::<systems::solve::CycleSavings>(),
+            extrapolations: *world.resource::<systems::solve::SecantExtrapolations>(),
+            runaways: *world.resource::<systems::solve::RunawayIterates>(),
+            retry_drag: *world.resource::<systems::solve::RunawayRetryDrag>(),
+            drag_retries: *world.resource::<systems::solve::DragRetries>(),
+            chords: *world.resource::<systems::solve::ChordSteps>(),
+            damage_changed: *world.resource::<systems::solve::DamageChanged>(),
+            tangent_mode: *world.resource::<TangentMode>(),
+            counters: sys.solver.as_ref().map(|s| s.counters).unwrap_or(sys.counters),
+            pattern_builds: sys.pattern_builds,
+            assemblies: sys.assemblies,
+            tangent_scatters: sys.tangent_scatters,
+            crack_rounds: world
+                .get_resource::<systems::crack::CrackLog>()
+                .map(|l| (l.rounds, l.freed_entities)),
+            u: world.resource::<Dofs>().u.clone(),
+        }
+    }
+
+    /// Puts the ledgers back (after [`rollback_attempt`], which restores the dof map when the
+    /// attempt augmented: the trial displacements are put back when their length matches).
+    fn restore(self, world: &mut World) {
+        world.insert_resource(self.load);
+        world.insert_resource(self.equilibrium);
+        world.insert_resource(self.last_residual);
+        world.insert_resource(self.stalled);
+        world.insert_resource(self.best);
+        world.insert_resource(self.cycles);
+        world.insert_resource(self.extrapolations);
+        world.insert_resource(self.runaways);
+        world.insert_resource(self.retry_drag);
+        world.insert_resource(self.drag_retries);
+        world.insert_resource(self.chords);
+        world.insert_resource(self.damage_changed);
+        world.insert_resource(self.tangent_mode);
+        {
+            let mut sys = world.resource_mut::<GlobalSystem>();
+            sys.counters = self.counters;
+            if let Some(s) = sys.solver.as_mut() {
+                s.counters = self.counters;
+            }
+            sys.pattern_builds = self.pattern_builds;
+            sys.assemblies = self.assemblies;
+            sys.tangent_scatters = self.tangent_scatters;
+        }
+        if let (Some((rounds, freed)), Some(mut log)) =
+            (self.crack_rounds, world.get_resource_mut::<systems::crack::CrackLog>())
+        {
+            log.rounds = rounds;
+            log.freed_entities = freed;
+        }
+        let mut dofs = world.resource_mut::<Dofs>();
+        if dofs.u.len() == self.u.len() {
+            dofs.u = self.u;
+        }
+    }
+}
 
 /// Runs one increment at the load already set in [`LoadState`]. Converged: accepts it (clears the
 /// augmentation undo, shows it to `on_increment`) and returns Ok(whether the load has dropped
@@ -303,8 +402,15 @@ fn attempt_increment(
         world.resource::<History>().rows.len() + 1,
         world.resource::<LoadState>().committed,
     );
+    let ledgers = AttemptLedgers::save(world);
     world.run_schedule(Increment);
     let eq = world.resource::<Equilibrium>().clone();
+    if eq.interrupted() {
+        // Abandoned on Ctrl-C: undone without a trace (not logged, not counted).
+        rollback_attempt(world);
+        ledgers.restore(world);
+        return Err(eq);
+    }
     log_attempt(world, control, before, &eq);
     if !eq.converged {
         rollback_attempt(world);
@@ -376,6 +482,8 @@ pub fn run_load_steps_from(
     let du_max = du0 * case.load.max_increment_factor;
     let mut st = start.unwrap_or_else(|| Stepper::start(&case));
     let mut seen = world.resource::<History>().rows.len();
+    // Why the last loading attempt at the smallest step failed (for the relaxation's end).
+    let mut smallest_step_failure: Option<String> = None;
     loop {
         let rows = world.resource::<History>().rows.len();
         if rows != seen {
@@ -410,6 +518,8 @@ pub fn run_load_steps_from(
                 l.unstable_step = false;
             }
             match result {
+                // Abandoned on Ctrl-C: the loop top stops at the last converged increment.
+                Err(eq) if eq.interrupted() => continue,
                 Err(eq) => {
                     let relax_dt = relax_dt * 0.5;
                     st.relax = Some(Relaxation { dt: relax_dt, push });
@@ -452,10 +562,20 @@ pub fn run_load_steps_from(
                 }
             }
             if st.relax_steps > case.solver.relaxation_steps {
-                return Termination::NoConvergence(format!(
-                    "still not at rest after {} relaxation steps at fixed U",
-                    case.solver.relaxation_steps
-                ));
+                // A quiet last step: the relaxation came to rest, and it is the loading attempts
+                // between the steps that keep failing.
+                return Termination::NoConvergence(match (&st.relax, &smallest_step_failure) {
+                    (None, Some(f)) => format!(
+                        "loading does not go on: {} relaxation steps at fixed U (solver.relaxation_steps = {}), \
+                         the last at rest, and the loading attempt at the smallest step after each failed (the \
+                         last: {f})",
+                        st.relax_steps, case.solver.relaxation_steps
+                    ),
+                    _ => format!(
+                        "still not at rest after {} relaxation steps at fixed U (solver.relaxation_steps = {})",
+                        st.relax_steps, case.solver.relaxation_steps
+                    ),
+                });
             }
             continue;
         }
@@ -503,6 +623,7 @@ pub fn run_load_steps_from(
                     st.tau = Some(step);
                     st.relax_steps = 0;
                 }
+                Err(eq) if eq.interrupted() => continue,
                 Err(eq) => {
                     let smallest = step.failed();
                     st.tau = Some(step);
@@ -513,6 +634,7 @@ pub fn run_load_steps_from(
                             step.smallest(),
                             eq.failure.as_deref().unwrap_or_default()
                         );
+                        smallest_step_failure = Some(message.clone());
                         match after_smallest_step(world, &case, &eq, message, du_min) {
                             Ok(r) => st.relax = Some(r),
                             Err(end) => return end,
@@ -543,6 +665,7 @@ pub fn run_load_steps_from(
                 }
                 st.relax_steps = 0;
             }
+            Err(eq) if eq.interrupted() => continue,
             Err(eq) => {
                 if st.tau.is_none() && case.solver.path_following == crate::config::PathFollowing::Dissipation {
                     // Switch to dissipation control for the rest of the run.
@@ -553,6 +676,7 @@ pub fn run_load_steps_from(
                 st.du *= 0.5;
                 if st.du < du_min * (1.0 - 1e-12) {
                     let message = eq.failure.clone().unwrap_or_default();
+                    smallest_step_failure = Some(message.clone());
                     match after_smallest_step(world, &case, &eq, message, du_min) {
                         Ok(r) => st.relax = Some(r),
                         Err(end) => return end,

@@ -231,6 +231,15 @@ pub struct Equilibrium {
     pub ruptures_at_failure: usize,
 }
 
+impl Equilibrium {
+    /// The attempt was abandoned because the run was interrupted (Ctrl-C): its failure is
+    /// [`crate::systems::solve::INTERRUPTED_FAILURE`]. The stepper rolls it back without
+    /// counting or logging it, and the run stops at the last converged increment.
+    pub fn interrupted(&self) -> bool {
+        !self.converged && self.failure.as_deref() == Some(crate::systems::solve::INTERRUPTED_FAILURE)
+    }
+}
+
 /// Per-stage wall-clock totals (seconds), Rapier-style.
 #[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct StageTimers {

@@ -210,6 +210,18 @@ impl DissipationConstraint {
 /// step instead (the predictor found an elastic response).
 pub const FALLBACK_TO_DISPLACEMENT: &str = "dissipation predictor unusable (elastic response)";
 
+/// The failure of an attempt abandoned because the run was interrupted
+/// ([`crate::pipeline::INTERRUPTED`], set by Ctrl-C): every Newton phase checks the flag before
+/// each iteration and returns at once with this message, past every fallback (secant phase,
+/// drag retry, best-iterate acceptance), so that the stepper rolls the attempt back within one
+/// iteration's time ([`crate::resources::Equilibrium::interrupted`]).
+pub const INTERRUPTED_FAILURE: &str = "interrupted";
+
+/// Whether a Newton phase's error is the interruption's ([`INTERRUPTED_FAILURE`]).
+fn interrupted(e: &(usize, String)) -> bool {
+    e.1 == INTERRUPTED_FAILURE
+}
+
 /// Runs the Newton schedule to convergence, then the damage round; repeats while the damage
 /// round changed anything (bounded by `solver.max_damage_rounds`).
 pub fn solve_equilibrium(world: &mut World) {
@@ -317,6 +329,12 @@ pub fn solve_equilibrium(world: &mut World) {
             Ok((iters, res)) => {
                 eq.iterations += iters;
                 eq.residual = res;
+            }
+            Err((iters, msg)) if msg == INTERRUPTED_FAILURE => {
+                eq.iterations += iters;
+                eq.failure = Some(msg);
+                world.insert_resource(eq);
+                return;
             }
             Err((iters, msg)) => {
                 eq.iterations += iters;
@@ -810,7 +828,11 @@ fn newton_with_fallback(
         Ok(r) => return Ok(r),
         Err(e) => e,
     };
-    if zeta <= 0.0 || msg == FALLBACK_TO_DISPLACEMENT || world.resource::<RunawayIterates>().0 == runaways0 {
+    if zeta <= 0.0
+        || msg == FALLBACK_TO_DISPLACEMENT
+        || msg == INTERRUPTED_FAILURE
+        || world.resource::<RunawayIterates>().0 == runaways0
+    {
         return Err((it1, msg));
     }
     world.resource_mut::<DragRetries>().0 += 1;
@@ -820,8 +842,13 @@ fn newton_with_fallback(
     debug_phase("drag retry");
     let r = newton_sequence(world, s, predictor, arc, &start);
     world.resource_mut::<crate::resources::TangentMode>().0.failed_drag = saved;
-    r.map(|(it2, rel)| (it1 + it2, rel))
-        .map_err(|(it2, msg2)| (it1 + it2, format!("{msg}; retried with drag on failed points: {msg2}")))
+    r.map(|(it2, rel)| (it1 + it2, rel)).map_err(|(it2, msg2)| {
+        if msg2 == INTERRUPTED_FAILURE {
+            (it1 + it2, msg2)
+        } else {
+            (it1 + it2, format!("{msg}; retried with drag on failed points: {msg2}"))
+        }
+    })
 }
 
 /// Consistent-tangent Newton; if it fails, the same attempt is restarted from the same point with
@@ -848,6 +875,9 @@ fn newton_sequence(
         Ok(r) => return Ok(r),
         Err(e) => e,
     };
+    if msg == INTERRUPTED_FAILURE {
+        return Err((it1, msg));
+    }
     start.restore(world);
     if msg == FALLBACK_TO_DISPLACEMENT {
         return Err((it1, msg));
@@ -864,6 +894,9 @@ fn newton_sequence(
     let (it2, rel2) = match r {
         Ok(v) => v,
         Err((it2, msg2)) => {
+            if msg2 == INTERRUPTED_FAILURE {
+                return Err((it1 + it2, msg2));
+            }
             if let Some(rel) = accept_best(world, s) {
                 return Ok((it1 + it2, rel));
             }
@@ -878,6 +911,7 @@ fn newton_sequence(
     debug_phase("finish");
     match newton(world, s, false, arc) {
         Ok((it3, rel)) => Ok((it1 + it2 + it3, rel)),
+        Err(e) if interrupted(&e) => Err((it1 + it2 + e.0, e.1)),
         Err((it3, _)) => {
             secant_end.restore(world);
             world.resource_mut::<crate::resources::TangentMode>().secant = true;
@@ -888,6 +922,7 @@ fn newton_sequence(
             world.resource_mut::<crate::resources::TangentMode>().secant = false;
             match r {
                 Ok((it4, rel)) => Ok((it1 + it2 + it3 + it4, rel)),
+                Err(e) if interrupted(&e) => Err((it1 + it2 + it3 + e.0, e.1)),
                 Err((it4, msg4)) => match accept_best(world, s) {
                     Some(rel) => Ok((it1 + it2 + it3 + it4, rel)),
                     None => Err((it1 + it2 + it3 + it4, format!("{msg}; secant fallback: {msg4}"))),
@@ -1124,6 +1159,9 @@ fn newton_iterations(
     let mut chord_planned = false;
     let mut chords_since_factor = 0usize;
     loop {
+        if crate::pipeline::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err((iters, INTERRUPTED_FAILURE.into()));
+        }
         let rn = norm(&r);
         if !rn.is_finite() {
             return Err((iters, "residual is not finite".into()));

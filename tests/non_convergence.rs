@@ -20,6 +20,14 @@
 //! `Termination::NoConvergence` after the same n increments. `attempts.csv` lists every attempt:
 //! its converged rows are the history's increments (same U, bit for bit), its last row is the
 //! rejected attempt that stopped the run, with the Newton limit as its failure.
+//!
+//! Second case: the same crippled solver with the viscous relaxation at fixed U configured
+//! (`solver.viscosity = 0.6`, `solver.relaxation_steps = 5`). After the failed smallest step
+//! each relaxation step comes to rest at once (one iteration, no damage round, the load steady:
+//! the stepper's "quiet" rule), loading resumes at the smallest step and fails again. The run
+//! must stop after the limit, and its termination must say that the loading attempts fail, with
+//! the Newton limit, not that the relaxation does not settle (the relaxation steps counted in
+//! `attempts.csv` and the summary equal the count the message gives).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -243,5 +251,35 @@ fn stops_with_exit_code_3_and_keeps_a_complete_history() {
         "stopped after {increments} increments at U = {last_u} mm ({termination}); {compared} values \
          compared bit for bit with the in-process run"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_relaxation_at_rest_names_the_failing_loading_attempt() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("non_convergence_relaxation");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let mut case = CaseConfig::load(&write_case(&dir)).expect("written case loads");
+    case.solver.viscosity = 0.6;
+    case.solver.relaxation_steps = 5;
+    let opts = RunOptions {
+        out_dir: None,
+        threads: 1,
+        rerun: false,
+        checkpoint_interval_s: None,
+    };
+    let o = run_case(&case, &opts, |_| {}).expect("the run stops cleanly");
+    let Termination::NoConvergence(msg) = &o.termination else {
+        panic!("expected no convergence, got {:?}", o.termination);
+    };
+    assert!(msg.starts_with("loading does not go on"), "{msg}");
+    assert!(msg.contains("the last at rest"), "{msg}");
+    assert!(
+        msg.contains("did not converge in 1 iterations"),
+        "names the Newton limit: {msg}"
+    );
+    let steps = o.summary.relaxation_steps;
+    assert_eq!(steps, case.solver.relaxation_steps + 1, "relaxation steps taken");
+    assert!(msg.contains(&format!("{steps} relaxation steps")), "{msg}");
     let _ = std::fs::remove_dir_all(&dir);
 }
