@@ -126,7 +126,7 @@ struct RunFlags {
     #[arg(long)]
     no_rerun: bool,
     /// Write the restart file checkpoint.bin after a converged increment at most every this
-    /// many seconds (0: after every increment), and on Ctrl-C; `afem resume OUT` goes on from it.
+    /// many seconds (0: after every increment), and on Ctrl-C or SIGTERM; `afem resume OUT` goes on from it.
     #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
     checkpoint_interval: f64,
     /// Write no restart file.
@@ -376,11 +376,31 @@ fn main() -> ExitCode {
     }
 }
 
-/// Ctrl-C stops the run (or study) within one Newton iteration: the attempt in progress is
-/// abandoned and undone, and the run ends at its last converged increment, keeping what it
-/// computed and writing the checkpoint there (`afem::pipeline::INTERRUPTED`).
+/// Ctrl-C (SIGINT) and SIGTERM (what `kill PID` and a batch scheduler's time limit send) stop
+/// the run (or study) within one Newton iteration: the attempt in progress is abandoned and
+/// undone, and the run ends at its last converged increment, keeping what it computed and
+/// writing the checkpoint there (`afem::pipeline::INTERRUPTED`). SIGHUP keeps its default, so
+/// that a run started under `nohup` goes on when its terminal closes.
 fn catch_ctrl_c() {
     let _ = ctrlc::set_handler(|| afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
+    #[cfg(unix)]
+    catch_sigterm();
+}
+
+/// SIGTERM sets the interrupt flag, as Ctrl-C does.
+#[cfg(unix)]
+fn catch_sigterm() {
+    use nix::sys::signal::{sigaction, SaFlags, SigAction, SigHandler, SigSet, Signal};
+    extern "C" fn on_sigterm(_: nix::libc::c_int) {
+        // An atomic store: async-signal-safe.
+        afem::pipeline::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+    let action = SigAction::new(SigHandler::Handler(on_sigterm), SaFlags::SA_RESTART, SigSet::empty());
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe, and replaces the
+    // default action of SIGTERM (termination) for the whole process.
+    if let Err(e) = unsafe { sigaction(Signal::SIGTERM, &action) } {
+        eprintln!("afem: SIGTERM will end the run at once (its handler could not be set: {e})");
+    }
 }
 
 /// The progress bar on stderr (hidden with `--quiet`).

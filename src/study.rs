@@ -222,8 +222,9 @@ impl Study {
     /// Runs every variant with the `afem` executable `exe` into `out_dir/<variant>/`, `jobs` at
     /// a time in the order of the file, then writes `study.csv` and `comparison.md` into
     /// `out_dir`, and returns the outcomes with the comparison table (None if no variant wrote
-    /// a summary). `report` sees each variant as it starts (None) and ends (Some). No variant
-    /// starts once `stop` returns true (a Ctrl-C: the running ones receive it themselves).
+    /// a summary). `report` sees each variant as it starts (None) and ends (Some). Once `stop`
+    /// returns true (a Ctrl-C or SIGTERM of the study) no variant starts, and the running ones
+    /// are sent SIGTERM (on Unix), which stops each as Ctrl-C stops `afem run`.
     pub fn run(
         &self,
         exe: &Path,
@@ -248,7 +249,7 @@ impl Study {
                     }
                     let v = &self.config.variants[i];
                     report(&v.name, None);
-                    let o = self.run_variant(exe, out_dir, v, threads);
+                    let o = self.run_variant(exe, out_dir, v, threads, &stop);
                     report(&v.name, Some(&o));
                     if let Ok(mut all) = outcomes.lock() {
                         all[i] = Some(o);
@@ -275,7 +276,14 @@ impl Study {
     }
 
     /// One variant as an `afem run` process; its console output goes to `<variant>.log`.
-    fn run_variant(&self, exe: &Path, out_dir: &Path, v: &VariantConfig, threads: usize) -> VariantOutcome {
+    fn run_variant(
+        &self,
+        exe: &Path,
+        out_dir: &Path,
+        v: &VariantConfig,
+        threads: usize,
+        stop: &(impl Fn() -> bool + Sync),
+    ) -> VariantOutcome {
         let dir = out_dir.join(&v.name);
         let start = std::time::Instant::now();
         let mut cmd = Command::new(exe);
@@ -295,7 +303,8 @@ impl Study {
         let exit_code = std::fs::File::create(out_dir.join(format!("{}.log", v.name)))
             .and_then(|log| {
                 let err = log.try_clone()?;
-                cmd.stdin(Stdio::null()).stdout(log).stderr(err).status()
+                let child = cmd.stdin(Stdio::null()).stdout(log).stderr(err).spawn()?;
+                wait_or_stop(child, stop)
             })
             .ok()
             .and_then(|s| s.code());
@@ -309,6 +318,27 @@ impl Study {
             termination,
             wall_time_s: start.elapsed().as_secs_f64(),
         }
+    }
+}
+
+/// Waits for a variant's process, polling every 50 ms; once `stop` returns true, sends it SIGTERM
+/// (once; on Unix), so that a study stopped by a signal to itself alone (`kill PID`) stops its
+/// variants too, each at its last converged increment.
+fn wait_or_stop(mut child: std::process::Child, stop: &impl Fn() -> bool) -> std::io::Result<std::process::ExitStatus> {
+    let mut sent = false;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(status);
+        }
+        if !sent && stop() {
+            sent = true;
+            #[cfg(unix)]
+            {
+                let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+                let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
     }
 }
 
