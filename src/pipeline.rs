@@ -290,7 +290,8 @@ fn first_dissipation_step(world: &World, case: &CaseConfig) -> f64 {
 /// Set by a Ctrl-C handler. The attempt in progress is abandoned at its next Newton iteration
 /// and rolled back as if it had not been started ([`AttemptLedgers`]), and the stepper stops at
 /// the last converged increment, writing the checkpoint there: a resumed run redoes the
-/// abandoned attempt and goes on as the uninterrupted run would have.
+/// abandoned attempt and goes on as the uninterrupted run would have. The flag stays set: a
+/// program that runs again in the same process after an interruption clears it first.
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 /// The run-level ledgers an attempt changes besides the model state that
