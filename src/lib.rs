@@ -11,6 +11,11 @@
 //! radians inside.
 #![warn(missing_docs)]
 
+/// The rerun-sdk (PyPI) release whose viewer opens afem's recordings as written: the version of
+/// the `rerun` crate in Cargo.toml (README "Viewing the results"; newer viewers refuse some
+/// recordings of this one until `rerun rrd filter` has rewritten them).
+pub const RERUN_SDK_VERSION: &str = "0.36.3";
+
 pub mod assembly;
 pub mod checkpoint;
 pub mod cohesive;

@@ -452,6 +452,15 @@ fn report_run(
                     Err(e) => eprintln!("afem: validation report: {e}"),
                 }
             }
+            let rrd = out_dir.join(format!("{}.rrd", case.name));
+            if rrd.exists() {
+                say!(
+                    "Rerun recording: {} (open it with `rerun {}`, the viewer of rerun-sdk {})",
+                    rrd.display(),
+                    rrd.display(),
+                    afem::RERUN_SDK_VERSION
+                );
+            }
             if o.termination.is_success() {
                 ExitCode::SUCCESS
             } else {

@@ -8,6 +8,8 @@
 //! those entity paths, with the temporal ones on the `increment` timeline holding exactly the
 //! increments 1 and 2; its blueprint must give each of the six 3-D views an eye straight above
 //! the model's plane and set the time panel's play state. Exact (set membership); no numeric tolerance.
+//! Also: the viewer release the program names (`afem::RERUN_SDK_VERSION`) is the `rerun`
+//! crate's version pinned in Cargo.toml, the one CI installs and the README tells to install.
 #![cfg(feature = "rerun")]
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -157,5 +159,24 @@ fn recording_has_the_documented_entities_and_timeline() {
     assert!(
         !entities.contains_key("/interfaces/1/damage"),
         "a two-ply case logged a second interface"
+    );
+}
+
+#[test]
+fn the_named_viewer_release_is_the_pinned_crate_version() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let read = |f: &str| std::fs::read_to_string(root.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+    let v = afem::RERUN_SDK_VERSION;
+    assert!(
+        read("Cargo.toml").contains(&format!("rerun = {{ version = \"={v}\"")),
+        "Cargo.toml pins rerun {v}"
+    );
+    assert!(
+        read(".ci/run").contains(&format!("RERUN_SDK_VERSION={v}")),
+        "CI installs rerun-sdk {v}"
+    );
+    assert!(
+        read("README.md").contains(&format!("pip install rerun-sdk=={v}")),
+        "the README installs rerun-sdk {v}"
     );
 }
