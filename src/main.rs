@@ -461,6 +461,14 @@ fn report_run(
                     afem::RERUN_SDK_VERSION
                 );
             }
+            if out_dir.join(afem::checkpoint::FILE).exists() {
+                say!(
+                    "Restart file: {} (`afem resume {}` goes on from increment {})",
+                    out_dir.join(afem::checkpoint::FILE).display(),
+                    out_dir.display(),
+                    s.increments
+                );
+            }
             if o.termination.is_success() {
                 ExitCode::SUCCESS
             } else {

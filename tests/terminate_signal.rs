@@ -16,7 +16,8 @@
 //! wrote.
 //! Tolerance: exact. Exit code 3; `termination` "stopped early: interrupted", `completed`
 //! false; the checkpoint's increment count equals the summary's and the history's rows (at
-//! least 8, fewer than the run's end); `validation.md` written; the resumed run exits 0 at
+//! least 8, fewer than the run's end); `validation.md` written; the run prints the `afem resume`
+//! command for its folder; the resumed run exits 0 at
 //! ultimate failure, its first k' history rows unchanged.
 #![cfg(unix)]
 
@@ -57,6 +58,7 @@ fn sigterm_stops_at_the_last_increment_and_the_run_resumes() {
             "--checkpoint-interval",
             "1e9",
         ])
+        .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("the binary starts");
     let start = Instant::now();
@@ -73,8 +75,14 @@ fn sigterm_stops_at_the_last_increment_and_the_run_resumes() {
     }
     let pid = nix::unistd::Pid::from_raw(child.id() as i32);
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("SIGTERM sent");
-    let status = child.wait().expect("the run ends");
+    let output = child.wait_with_output().expect("the run ends");
+    let status = output.status;
     assert_eq!(status.code(), Some(3), "exit code of a stopped run: {status:?}");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains(&format!("`afem resume {}`", out.display())),
+        "the run says how to go on: {stdout}"
+    );
 
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json")).expect("json");
