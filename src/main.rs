@@ -461,10 +461,11 @@ fn report_run(
                     afem::RERUN_SDK_VERSION
                 );
             }
-            if out_dir.join(afem::checkpoint::FILE).exists() {
+            let checkpoint = out_dir.join(afem::checkpoint::FILE);
+            if checkpoint.exists() {
                 say!(
                     "Restart file: {} (`afem resume {}` goes on from increment {})",
-                    out_dir.join(afem::checkpoint::FILE).display(),
+                    checkpoint.display(),
                     out_dir.display(),
                     s.increments
                 );

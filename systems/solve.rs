@@ -217,11 +217,6 @@ pub const FALLBACK_TO_DISPLACEMENT: &str = "dissipation predictor unusable (elas
 /// iteration's time ([`crate::resources::Equilibrium::interrupted`]).
 pub const INTERRUPTED_FAILURE: &str = "interrupted";
 
-/// Whether a Newton phase's error is the interruption's ([`INTERRUPTED_FAILURE`]).
-fn interrupted(e: &(usize, String)) -> bool {
-    e.1 == INTERRUPTED_FAILURE
-}
-
 /// Runs the Newton schedule to convergence, then the damage round; repeats while the damage
 /// round changed anything (bounded by `solver.max_damage_rounds`).
 pub fn solve_equilibrium(world: &mut World) {
@@ -911,7 +906,7 @@ fn newton_sequence(
     debug_phase("finish");
     match newton(world, s, false, arc) {
         Ok((it3, rel)) => Ok((it1 + it2 + it3, rel)),
-        Err(e) if interrupted(&e) => Err((it1 + it2 + e.0, e.1)),
+        Err((it3, m)) if m == INTERRUPTED_FAILURE => Err((it1 + it2 + it3, m)),
         Err((it3, _)) => {
             secant_end.restore(world);
             world.resource_mut::<crate::resources::TangentMode>().secant = true;
@@ -922,7 +917,7 @@ fn newton_sequence(
             world.resource_mut::<crate::resources::TangentMode>().secant = false;
             match r {
                 Ok((it4, rel)) => Ok((it1 + it2 + it3 + it4, rel)),
-                Err(e) if interrupted(&e) => Err((it1 + it2 + it3 + e.0, e.1)),
+                Err((it4, m)) if m == INTERRUPTED_FAILURE => Err((it1 + it2 + it3 + it4, m)),
                 Err((it4, msg4)) => match accept_best(world, s) {
                     Some(rel) => Ok((it1 + it2 + it3 + it4, rel)),
                     None => Err((it1 + it2 + it3 + it4, format!("{msg}; secant fallback: {msg4}"))),

@@ -32,6 +32,9 @@ use afem::pipeline::INTERRUPTED;
 use afem::resources::Measures;
 use afem::run::{resume_case, run_case, RunError, RunOptions};
 
+mod common;
+use common::history_without_wall_time;
+
 fn case() -> CaseConfig {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
     CaseConfig::load(&p).expect("case loads")
@@ -50,27 +53,6 @@ fn fresh_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("afem_checkpoint_resume_{}_{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
-}
-
-/// `history.csv` without the wall-time column.
-fn history_without_time(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("history.csv")).expect("history.csv");
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let t = header
-        .iter()
-        .position(|h| *h == "wall_time_s")
-        .expect("wall time column");
-    text.lines()
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != t)
-                .map(|(_, v)| v)
-                .collect::<Vec<_>>()
-                .join(",")
-        })
-        .collect()
 }
 
 /// The first increment committed after a rejected attempt that had inserted cracks (attempts.csv:
@@ -173,7 +155,10 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
     assert_eq!(ck1.stepper, ck.stepper);
     let _ = std::fs::remove_dir_all(&v1);
     // The partial files hold the first k increments exactly.
-    assert_eq!(history_without_time(&part)[..], history_without_time(&full)[..=k]);
+    assert_eq!(
+        history_without_wall_time(&part)[..],
+        history_without_wall_time(&full)[..=k]
+    );
 
     // 3. A copy resumed with an override of the load schedule: U_max set to the checkpoint's
     //    U, so the rest is empty and the run ends at once as having reached U_max (without the
@@ -191,7 +176,10 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
         .expect("a load override is allowed");
     let c = afem::run::resume_case_with(&copy, &ck, &shorter, &opts(&copy), |_| {}, |_| {}).expect("resumed copy");
     assert_eq!(c.termination, afem::pipeline::Termination::ReachedMaxDisplacement);
-    assert_eq!(history_without_time(&copy)[..], history_without_time(&full)[..=k]);
+    assert_eq!(
+        history_without_wall_time(&copy)[..],
+        history_without_wall_time(&full)[..=k]
+    );
     assert!(copy.join(format!("case.resumed-{k}.toml")).exists());
     match ck.case_with(&["mesh.element_size=0.4".to_string()]) {
         Err(afem::config::ConfigError::Override { key, .. }) => assert_eq!(key, "mesh.element_size"),
@@ -202,7 +190,11 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
     // 4. Resumed in the same folder.
     let r = resume_case(&part, &opts(&part), |_| {}).expect("resumed run");
     assert_eq!(r.termination, f.termination);
-    assert_eq!(history_without_time(&part), history_without_time(&full), "history.csv");
+    assert_eq!(
+        history_without_wall_time(&part),
+        history_without_wall_time(&full),
+        "history.csv"
+    );
     for name in ["attempts.csv", "patterns.jsonl", "ruptures.csv"] {
         let a = std::fs::read(full.join(name)).expect("file");
         let b = std::fs::read(part.join(name)).expect("file");

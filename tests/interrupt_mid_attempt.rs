@@ -36,6 +36,9 @@ use afem::resources::{Dofs, History};
 use afem::run::{resume_case, run_case_with, RunOptions};
 use bevy_ecs::prelude::*;
 
+mod common;
+use common::history_without_wall_time;
+
 fn case() -> CaseConfig {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
     CaseConfig::load(&p).expect("case loads")
@@ -93,26 +96,6 @@ fn add_probe(interrupt_at: Option<usize>) -> impl FnOnce(&mut World) {
 
 fn text(dir: &Path, name: &str) -> String {
     std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
-}
-
-/// `history.csv` without the wall-time column.
-fn history_without_time(dir: &Path) -> Vec<String> {
-    let t = text(dir, "history.csv");
-    let header: Vec<&str> = t.lines().next().expect("header").split(',').collect();
-    let col = header
-        .iter()
-        .position(|h| *h == "wall_time_s")
-        .expect("wall time column");
-    t.lines()
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != col)
-                .map(|(_, v)| v)
-                .collect::<Vec<_>>()
-                .join(",")
-        })
-        .collect()
 }
 
 /// The attempt to interrupt (its row in `attempts.csv`, from 0): the first with damage rounds
@@ -180,7 +163,10 @@ fn an_attempt_interrupted_midway_is_redone_by_the_resumed_run_bit_for_bit() {
         evaluations - n
     );
     assert_eq!(p.summary.increments, k, "stopped at the last converged increment");
-    assert_eq!(history_without_time(&part)[..], history_without_time(&full)[..=k]);
+    assert_eq!(
+        history_without_wall_time(&part)[..],
+        history_without_wall_time(&full)[..=k]
+    );
     let (attempts_full, attempts_part) = (text(&full, "attempts.csv"), text(&part, "attempts.csv"));
     assert!(
         attempts_full.starts_with(&attempts_part) && attempts_full.len() > attempts_part.len(),
@@ -196,7 +182,11 @@ fn an_attempt_interrupted_midway_is_redone_by_the_resumed_run_bit_for_bit() {
     // 4. Resumed: the rest of the run as the uninterrupted one computed it.
     let r = resume_case(&part, &opts(&part), |_| {}).expect("resumed run");
     assert_eq!(r.termination, f.termination);
-    assert_eq!(history_without_time(&part), history_without_time(&full), "history.csv");
+    assert_eq!(
+        history_without_wall_time(&part),
+        history_without_wall_time(&full),
+        "history.csv"
+    );
     for name in ["attempts.csv", "patterns.jsonl", "ruptures.csv"] {
         assert!(
             text(&full, name) == text(&part, name),

@@ -41,6 +41,25 @@ fn rows(dir: &Path) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// Waits (polling every 20 ms, at most 10 min) until `dir/history.csv` has `n` rows while
+/// `child` runs, then sends `child` SIGTERM.
+fn terminate_after_rows(child: &mut std::process::Child, dir: &Path, n: usize) {
+    let start = Instant::now();
+    while rows(dir).len() < n {
+        assert!(
+            child.try_wait().expect("wait").is_none(),
+            "the process ended before {n} increments"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(600),
+            "{n} increments not reached in 10 min"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("SIGTERM sent");
+}
+
 #[test]
 fn sigterm_stops_at_the_last_increment_and_the_run_resumes() {
     let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
@@ -61,20 +80,7 @@ fn sigterm_stops_at_the_last_increment_and_the_run_resumes() {
         .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("the binary starts");
-    let start = Instant::now();
-    while rows(&out).len() < 8 {
-        assert!(
-            child.try_wait().expect("wait").is_none(),
-            "the run ended before 8 increments"
-        );
-        assert!(
-            start.elapsed() < Duration::from_secs(600),
-            "8 increments not reached in 10 min"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
-    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("SIGTERM sent");
+    terminate_after_rows(&mut child, &out, 8);
     let output = child.wait_with_output().expect("the run ends");
     let status = output.status;
     assert_eq!(status.code(), Some(3), "exit code of a stopped run: {status:?}");
@@ -141,17 +147,7 @@ fn sigterm_to_a_study_stops_its_running_variant() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("the binary starts");
-    let start = Instant::now();
-    while rows(&out.join("first")).len() < 3 {
-        assert!(child.try_wait().expect("wait").is_none(), "the study ended early");
-        assert!(
-            start.elapsed() < Duration::from_secs(600),
-            "3 increments not reached in 10 min"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
-    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("SIGTERM sent");
+    terminate_after_rows(&mut child, &out.join("first"), 3);
     let status = child.wait().expect("the study ends");
     assert_eq!(
         status.code(),
