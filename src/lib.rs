@@ -11,9 +11,9 @@
 //! radians inside.
 #![warn(missing_docs)]
 
-/// The rerun-sdk (PyPI) release whose viewer opens afem's recordings as written: the version of
-/// the `rerun` crate in Cargo.toml (README "Viewing the results"; newer viewers refuse some
-/// recordings of this one until `rerun rrd filter` has rewritten them).
+/// The rerun-sdk (PyPI) release whose viewer and CLI match afem's recordings: the version of
+/// the `rerun` crate in Cargo.toml (README "Viewing the results"; newer viewers migrate the
+/// files as they read them).
 pub const RERUN_SDK_VERSION: &str = "0.36.3";
 
 pub mod assembly;
