@@ -34,7 +34,6 @@ use serde::{Deserialize, Serialize};
 use crate::components::*;
 use crate::pipeline::{PathFollowingStats, RelaxationSteps, RuptureSteps, Stepper};
 use crate::resources::*;
-use crate::solver::SolverCounters;
 use crate::systems::crack::{AugmentUndo, CrackLog};
 use crate::systems::damage::PendingDamage;
 use crate::systems::solve::*;
@@ -187,23 +186,14 @@ struct Ledgers<'a> {
     pending_ruptured: Vec<EntityRef>,
     pending_committed: Vec<EntityRef>,
     damage_changed: DamageChanged,
-    last_residual: LastResidual,
-    stalled: StalledIncrements,
-    best: Cow<'a, BestIterate>,
-    cycles: CycleSavings,
-    extrapolations: SecantExtrapolations,
-    runaways: RunawayIterates,
-    retry_drag: RunawayRetryDrag,
-    drag_retries: DragRetries,
-    chords: ChordSteps,
+    /// The Newton phases' ledgers (serialized inline: the fields of [`SolveLedgers`] in order).
+    solve: SolveLedgers,
     relaxations: RelaxationSteps,
     ruptures: RuptureSteps,
     path: PathFollowingStats,
     tangent_mode: crate::element::CohesiveMode,
-    counters: SolverCounters,
-    pattern_builds: usize,
-    assemblies: usize,
-    tangent_scatters: usize,
+    /// The global system's counters (inline: the fields of [`SystemCounters`] in order).
+    system: SystemCounters,
 }
 
 /// The contents of `checkpoint.bin`: borrowed from the world when written ([`capture_ref`], so
@@ -450,23 +440,12 @@ pub fn capture_ref<'w>(
         pending_ruptured: pending.ruptured.iter().map(|&e| refs.get(e)).collect(),
         pending_committed: pending.committed.iter().map(|&e| refs.get(e)).collect(),
         damage_changed: *world.resource::<DamageChanged>(),
-        last_residual: *world.resource::<LastResidual>(),
-        stalled: *world.resource::<StalledIncrements>(),
-        best: Cow::Borrowed(world.resource::<BestIterate>()),
-        cycles: *world.resource::<CycleSavings>(),
-        extrapolations: *world.resource::<SecantExtrapolations>(),
-        runaways: *world.resource::<RunawayIterates>(),
-        retry_drag: *world.resource::<RunawayRetryDrag>(),
-        drag_retries: *world.resource::<DragRetries>(),
-        chords: *world.resource::<ChordSteps>(),
+        solve: SolveLedgers::capture(world),
         relaxations: *world.resource::<RelaxationSteps>(),
         ruptures: *world.resource::<RuptureSteps>(),
         path: *world.resource::<PathFollowingStats>(),
         tangent_mode: world.resource::<TangentMode>().0,
-        counters: sys.solver.as_ref().map(|s| s.counters).unwrap_or(sys.counters),
-        pattern_builds: sys.pattern_builds,
-        assemblies: sys.assemblies,
-        tangent_scatters: sys.tangent_scatters,
+        system: SystemCounters::capture(sys),
     };
     Ok(Checkpoint {
         format: FORMAT,
@@ -739,25 +718,11 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
             .collect::<Result<_, _>>()?,
     });
     world.insert_resource(l.damage_changed);
-    world.insert_resource(l.last_residual);
-    world.insert_resource(l.stalled);
-    world.insert_resource(l.best.clone().into_owned());
-    world.insert_resource(l.cycles);
-    world.insert_resource(l.extrapolations);
-    world.insert_resource(l.runaways);
-    world.insert_resource(l.retry_drag);
-    world.insert_resource(l.drag_retries);
-    world.insert_resource(l.chords);
+    l.solve.clone().restore(world);
     world.insert_resource(l.relaxations);
     world.insert_resource(l.ruptures);
     world.insert_resource(l.path);
     world.insert_resource(TangentMode(l.tangent_mode));
-    {
-        let mut sys = world.resource_mut::<GlobalSystem>();
-        sys.counters = l.counters;
-        sys.pattern_builds = l.pattern_builds;
-        sys.assemblies = l.assemblies;
-        sys.tangent_scatters = l.tangent_scatters;
-    }
+    l.system.restore(&mut world.resource_mut::<GlobalSystem>());
     Ok(())
 }

@@ -304,46 +304,23 @@ pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 struct AttemptLedgers {
     load: LoadState,
     equilibrium: Equilibrium,
-    last_residual: systems::solve::LastResidual,
-    stalled: systems::solve::StalledIncrements,
-    best: systems::solve::BestIterate,
-    cycles: systems::solve::CycleSavings,
-    extrapolations: systems::solve::SecantExtrapolations,
-    runaways: systems::solve::RunawayIterates,
-    retry_drag: systems::solve::RunawayRetryDrag,
-    drag_retries: systems::solve::DragRetries,
-    chords: systems::solve::ChordSteps,
+    solve: systems::solve::SolveLedgers,
     damage_changed: systems::solve::DamageChanged,
     tangent_mode: TangentMode,
-    counters: crate::solver::SolverCounters,
-    pattern_builds: usize,
-    assemblies: usize,
-    tangent_scatters: usize,
+    system: crate::resources::SystemCounters,
     crack_rounds: Option<(usize, usize)>,
     u: Vec<f64>,
 }
 
 impl AttemptLedgers {
     fn save(world: &World) -> Self {
-        let sys = world.resource::<GlobalSystem>();
         Self {
             load: *world.resource::<LoadState>(),
             equilibrium: world.resource::<Equilibrium>().clone(),
-            last_residual: *world.resource::<systems::solve::LastResidual>(),
-            stalled: *world.resource::<systems::solve::StalledIncrements>(),
-            best: world.resource::<systems::solve::BestIterate>().clone(),
-            cycles: *world.resource::<systems::solve::CycleSavings>(),
-            extrapolations: *world.resource::<systems::solve::SecantExtrapolations>(),
-            runaways: *world.resource::<systems::solve::RunawayIterates>(),
-            retry_drag: *world.resource::<systems::solve::RunawayRetryDrag>(),
-            drag_retries: *world.resource::<systems::solve::DragRetries>(),
-            chords: *world.resource::<systems::solve::ChordSteps>(),
+            solve: systems::solve::SolveLedgers::capture(world),
             damage_changed: *world.resource::<systems::solve::DamageChanged>(),
             tangent_mode: *world.resource::<TangentMode>(),
-            counters: sys.solver.as_ref().map(|s| s.counters).unwrap_or(sys.counters),
-            pattern_builds: sys.pattern_builds,
-            assemblies: sys.assemblies,
-            tangent_scatters: sys.tangent_scatters,
+            system: crate::resources::SystemCounters::capture(world.resource::<GlobalSystem>()),
             crack_rounds: world
                 .get_resource::<systems::crack::CrackLog>()
                 .map(|l| (l.rounds, l.freed_entities)),
@@ -356,27 +333,10 @@ impl AttemptLedgers {
     fn restore(self, world: &mut World) {
         world.insert_resource(self.load);
         world.insert_resource(self.equilibrium);
-        world.insert_resource(self.last_residual);
-        world.insert_resource(self.stalled);
-        world.insert_resource(self.best);
-        world.insert_resource(self.cycles);
-        world.insert_resource(self.extrapolations);
-        world.insert_resource(self.runaways);
-        world.insert_resource(self.retry_drag);
-        world.insert_resource(self.drag_retries);
-        world.insert_resource(self.chords);
+        self.solve.restore(world);
         world.insert_resource(self.damage_changed);
         world.insert_resource(self.tangent_mode);
-        {
-            let mut sys = world.resource_mut::<GlobalSystem>();
-            sys.counters = self.counters;
-            if let Some(s) = sys.solver.as_mut() {
-                s.counters = self.counters;
-            }
-            sys.pattern_builds = self.pattern_builds;
-            sys.assemblies = self.assemblies;
-            sys.tangent_scatters = self.tangent_scatters;
-        }
+        self.system.restore(&mut world.resource_mut::<GlobalSystem>());
         if let (Some((rounds, freed)), Some(mut log)) =
             (self.crack_rounds, world.get_resource_mut::<systems::crack::CrackLog>())
         {

@@ -144,6 +144,45 @@ pub struct GlobalSystem {
     pub tangent: TangentState,
 }
 
+/// The work counters of [`GlobalSystem`]: the solver's (those of the live solver when there is
+/// one, else the ones carried over topology changes), pattern builds, assemblies and tangent
+/// scatters. Kept, like [`crate::systems::solve::SolveLedgers`], by the stepper's snapshot
+/// before an attempt and by the restart file (byte layout: these fields in this order).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SystemCounters {
+    /// [`GlobalSystem::counters`] (or the live solver's).
+    pub counters: SolverCounters,
+    /// [`GlobalSystem::pattern_builds`].
+    pub pattern_builds: usize,
+    /// [`GlobalSystem::assemblies`].
+    pub assemblies: usize,
+    /// [`GlobalSystem::tangent_scatters`].
+    pub tangent_scatters: usize,
+}
+
+impl SystemCounters {
+    /// The counters of `sys`.
+    pub fn capture(sys: &GlobalSystem) -> Self {
+        Self {
+            counters: sys.solver.as_ref().map(|s| s.counters).unwrap_or(sys.counters),
+            pattern_builds: sys.pattern_builds,
+            assemblies: sys.assemblies,
+            tangent_scatters: sys.tangent_scatters,
+        }
+    }
+
+    /// Puts them into `sys` (and into its live solver, if any).
+    pub fn restore(self, sys: &mut GlobalSystem) {
+        sys.counters = self.counters;
+        if let Some(s) = sys.solver.as_mut() {
+            s.counters = self.counters;
+        }
+        sys.pattern_builds = self.pattern_builds;
+        sys.assemblies = self.assemblies;
+        sys.tangent_scatters = self.tangent_scatters;
+    }
+}
+
 /// State of the global tangent relative to the last evaluation ([`GlobalSystem::tangent`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum TangentState {

@@ -83,6 +83,65 @@ pub struct DragRetries(pub usize);
 #[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct ChordSteps(pub usize);
 
+/// The run-level ledgers of the Newton phases, one resource each, taken together: the residual
+/// scale, the best iterate, and the counters of stalls, cycles, extrapolations, runaways, drag
+/// retries and chord steps. Both places that keep what an attempt changes besides the model
+/// state take them through this one value: the stepper's snapshot before an attempt, put back
+/// when the attempt is abandoned on interruption (`pipeline`), and the restart file
+/// (`checkpoint`, whose byte layout is these fields in this order). A new ledger resource of
+/// the solve goes here, so that neither misses it.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct SolveLedgers {
+    /// [`LastResidual`].
+    pub last_residual: LastResidual,
+    /// [`StalledIncrements`].
+    pub stalled: StalledIncrements,
+    /// [`BestIterate`].
+    pub best: BestIterate,
+    /// [`CycleSavings`].
+    pub cycles: CycleSavings,
+    /// [`SecantExtrapolations`].
+    pub extrapolations: SecantExtrapolations,
+    /// [`RunawayIterates`].
+    pub runaways: RunawayIterates,
+    /// [`RunawayRetryDrag`].
+    pub retry_drag: RunawayRetryDrag,
+    /// [`DragRetries`].
+    pub drag_retries: DragRetries,
+    /// [`ChordSteps`].
+    pub chords: ChordSteps,
+}
+
+impl SolveLedgers {
+    /// The world's ledgers (copies).
+    pub fn capture(world: &World) -> Self {
+        Self {
+            last_residual: *world.resource::<LastResidual>(),
+            stalled: *world.resource::<StalledIncrements>(),
+            best: world.resource::<BestIterate>().clone(),
+            cycles: *world.resource::<CycleSavings>(),
+            extrapolations: *world.resource::<SecantExtrapolations>(),
+            runaways: *world.resource::<RunawayIterates>(),
+            retry_drag: *world.resource::<RunawayRetryDrag>(),
+            drag_retries: *world.resource::<DragRetries>(),
+            chords: *world.resource::<ChordSteps>(),
+        }
+    }
+
+    /// Puts them into the world (each resource replaced).
+    pub fn restore(self, world: &mut World) {
+        world.insert_resource(self.last_residual);
+        world.insert_resource(self.stalled);
+        world.insert_resource(self.best);
+        world.insert_resource(self.cycles);
+        world.insert_resource(self.extrapolations);
+        world.insert_resource(self.runaways);
+        world.insert_resource(self.retry_drag);
+        world.insert_resource(self.drag_retries);
+        world.insert_resource(self.chords);
+    }
+}
+
 /// Detects a Newton phase caught in a cycle. From its second iteration on, a phase's next
 /// iterate is a function of the current one, (u, U) ↦ (u', U'): the tangent, the correction,
 /// the line search and the backtracking are all computed from the state that the evaluation at
