@@ -110,6 +110,9 @@ enum Command {
     Check {
         /// Case file (TOML).
         case: PathBuf,
+        /// Override a field of the case before checking it, as `run --set` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
     },
 }
 
@@ -256,9 +259,13 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Command::Check { case } => {
-            let case = match load(&case) {
-                Ok(c) => c,
+        Command::Check { case, sets } => {
+            let case = match load(&case).map(|c| c.with_overrides(&sets)) {
+                Ok(Ok(c)) => c,
+                Ok(Err(e)) => {
+                    eprintln!("afem: invalid input: {e}");
+                    return ExitCode::from(EXIT_INPUT);
+                }
                 Err(code) => return code,
             };
             match build_world(&case, 1) {

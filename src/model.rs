@@ -100,7 +100,20 @@ pub fn build_mesh(case: &CaseConfig) -> Result<Mesh, ConfigError> {
             })
         }
     };
-    res.map_err(|e| invalid(case, "mesh", e.to_string(), "a valid mesh (see message)".into()))
+    res.map_err(|e| match e {
+        mesh::MeshError::TooManyElements { elements, limit } => invalid(
+            case,
+            "mesh.element_size",
+            format!("{:?} ({elements} elements or more)", m.element_size),
+            format!("a size that gives at most {limit} elements with this geometry and grading"),
+        ),
+        mesh::MeshError::InvalidParameter { name, value, allowed } => invalid(
+            case,
+            &format!("mesh ({name} of the mesh generator)"),
+            value.to_string(),
+            allowed,
+        ),
+    })
 }
 
 /// The Yang & Cox law from cohesive parameters and the sliding stiffnesses.

@@ -287,3 +287,33 @@ fn invalid_command_line_override() {
         assert_rejected(&format!("run {flag} {value}"), &out, &[field]);
     }
 }
+
+/// An element size too small for the mesh limit names `mesh.element_size`, its value, the
+/// element count it would give and the limit (`afem check --set`, the same overrides as `run`);
+/// the same override with a usable size passes `check`, so the rejection is the size's.
+#[test]
+fn element_size_beyond_the_mesh_limit() {
+    let dir = tmp_dir("too_many_elements");
+    let case = write_case(&dir, &base_dnt());
+    let path = case.to_str().unwrap();
+    let out = afem(&["check", path, "--set", "mesh.element_size=1e-5"]);
+    assert_rejected(
+        "check --set mesh.element_size=1e-5",
+        &out,
+        &[
+            "mesh.element_size",
+            "1e-5",
+            "elements or more",
+            "at most 5000000 elements",
+        ],
+    );
+    let ok = afem(&["check", path, "--set", "mesh.element_size=0.4"]);
+    let stderr = String::from_utf8_lossy(&ok.stderr);
+    assert_eq!(
+        ok.status.code(),
+        Some(0),
+        "check --set mesh.element_size=0.4:\n{stderr}"
+    );
+    let bad_key = afem(&["check", path, "--set", "mesh.elemnt_size=0.4"]);
+    assert_rejected("check --set mesh.elemnt_size=0.4", &bad_key, &["elemnt_size"]);
+}
