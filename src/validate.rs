@@ -497,9 +497,27 @@ fn miss_analysis(
             if !(first > 0.0) && split.iter().all(|&l| l <= 0.0) {
                 "No split element was inserted in the run (the split length is 0 at every increment).".to_string()
             } else {
+                // The increments only see the split at their converged states: the crossing of
+                // 0.5 mm lies between the last increment at or under it and the first past it.
+                let past = split.iter().position(|&l| l > 0.5);
+                let bracket = match past {
+                    Some(i) if i > 0 => format!(
+                        " The last increment before it (increment {}) had {:.2} mm at {:.1} MPa, so the \
+                         split passed 0.5 mm between {:.1} and {:.1} MPa, {:.3}–{:.3} of the strength \
+                         (the resolution of one load step).",
+                        i,
+                        split[i - 1],
+                        stress[i - 1],
+                        stress[i - 1],
+                        stress[i],
+                        stress[i - 1] / peak,
+                        stress[i] / peak
+                    ),
+                    _ => String::new(),
+                };
                 format!(
                     "The first split element came at {first:.1} MPa ({:.2} of the strength). The split \
-                     reached 0.2 mm at {}, 0.5 mm at {}, 1 mm at {}, 2 mm at {} and 5 mm at {}.",
+                     reached 0.2 mm at {}, 0.5 mm at {}, 1 mm at {}, 2 mm at {} and 5 mm at {}.{bracket}",
                     first / peak,
                     fmt_stress(stress_where(stress, split, 0.2 - 1e-9)),
                     fmt_stress(stress_where(stress, split, 0.5 + 1e-9)),
@@ -1075,5 +1093,11 @@ mod tests {
             m[0].1
         );
         assert!(m[0].1.contains("0.5 mm at 250 MPa"), "{}", m[0].1);
+        // The crossing of 0.5 mm is bracketed by the increments on either side of it.
+        assert!(
+            m[0].1.contains("(increment 2) had 0.40 mm at 200.0 MPa, so the split passed 0.5 mm between 200.0 and 250.0 MPa, 0.800–1.000 of the strength"),
+            "{}",
+            m[0].1
+        );
     }
 }
