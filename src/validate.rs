@@ -395,6 +395,35 @@ pub fn validate_dir_with(out: &Path, ttext: &str, label: &Path) -> Result<Valida
         });
     }
 
+    // How closely the committed increments are in equilibrium: a history without the column
+    // (an older run) reports nothing.
+    if let Ok(res) = h.col("relative_residual", &hpath) {
+        let tol = residual_tolerance(out);
+        let (imax, rmax) = res
+            .iter()
+            .enumerate()
+            .fold((0, 0.0f64), |a, (i, &r)| if r > a.1 { (i, r) } else { a });
+        let above = res.iter().filter(|&&r| r > tol).count();
+        checks.push(Check {
+            quantity: "equilibrium of the increments: largest relative residual ‖r‖/F (reported)".into(),
+            target: format!(
+                "– (converged at {tol:e}; above it an increment was accepted at its best iterate, \
+                 `solver.stall_tolerance`)"
+            ),
+            result: if res.is_empty() {
+                "no increment".into()
+            } else {
+                format!(
+                    "{rmax:.1e} (increment {}); {above} of {} increments above {tol:e}",
+                    imax + 1,
+                    res.len()
+                )
+            },
+            pass: None,
+            reported_only: true,
+        });
+    }
+
     let misses = if failed {
         miss_analysis(&checks, &h, &hpath, &s, peak, ipk)?
     } else {
@@ -411,6 +440,15 @@ pub fn validate_dir_with(out: &Path, ttext: &str, label: &Path) -> Result<Valida
     write_plots(out, &t, &tpath, stress, gauge, split, density, delam)?;
     write_patterns(out, &t, peak)?;
     Ok(report)
+}
+
+/// `solver.residual_tolerance` of the run in `out` (its `case.toml`), else the default 1e-6.
+fn residual_tolerance(out: &Path) -> f64 {
+    std::fs::read_to_string(out.join("case.toml"))
+        .ok()
+        .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
+        .and_then(|t| t.get("solver")?.get("residual_tolerance")?.as_float())
+        .unwrap_or(1e-6)
 }
 
 /// The report as a Markdown table.

@@ -7,6 +7,8 @@
 //! * a run that did not reach the load drop reports the strength-dependent rows "not reached",
 //!   never pass;
 //! * the energy-balance row passes exactly when the summary's worst error is ≤ 1 %;
+//! * the equilibrium row (reported) gives history.csv's largest relative residual and the count
+//!   of increments above the case's residual tolerance;
 //! * the secant-stiffness row equals (σ/U at the peak)/(σ/U at the first increment) from
 //!   history.csv (to the 3 printed digits), at most 1 since damage only softens;
 //! * the plots exist, are SVG documents, and hold the experimental strength band;
@@ -53,6 +55,22 @@ fn report_of_a_stopped_run() {
     assert_eq!(row("energy balance").pass, Some(worst <= 0.01), "worst {worst}");
 
     let h = HistoryTable::read(&dir.join("history.csv")).unwrap();
+    // The equilibrium row reports the largest relative residual of history.csv and how many
+    // increments lie above the run's residual tolerance (read from its case.toml).
+    let res = h.col("relative_residual", &dir).unwrap();
+    let worst_res = res.iter().cloned().fold(0.0f64, f64::max);
+    let tol = case.solver.residual_tolerance;
+    let above = res.iter().filter(|&&r| r > tol).count();
+    let eq_row = row("equilibrium of the increments");
+    assert_eq!(eq_row.pass, None);
+    assert!(
+        eq_row.result.starts_with(&format!("{worst_res:.1e} (increment "))
+            && eq_row
+                .result
+                .ends_with(&format!("; {above} of {} increments above {tol:e}", h.rows)),
+        "{} against {worst_res:e}, {above} above {tol:e}",
+        eq_row.result
+    );
     let s = h.col("nominal_stress_mpa", &dir).unwrap();
     let u = h.col("applied_displacement_mm", &dir).unwrap();
     let ipk = (0..s.len()).fold(0, |b, i| if s[i] > s[b] { i } else { b });
