@@ -313,6 +313,15 @@ pub struct CrackingConfig {
     /// letter). New cracks always use the element average.
     #[serde(default)]
     pub growth_stress: GrowthStress,
+    /// Whether DESIGN.md 3.3's minimum-spacing rule also stops a crack from growing (true, the
+    /// default, DESIGN to the letter: no crack enters an element that shares a node with an
+    /// element cut by another crack of the same ply, its own tip's continuation included).
+    /// false: a crack tip may continue into the uncut element ahead of it whatever cuts the
+    /// elements around it; new cracks keep the rule. A study option (README "Mesh: three
+    /// element sizes"): on the finer meshes a short split on the row beside the main split,
+    /// ahead of its tip, arrests the split for good.
+    #[serde(default = "default_true")]
+    pub block_growth: bool,
 }
 
 /// How the load stepper follows the equilibrium path.
@@ -360,6 +369,7 @@ impl Default for CrackingConfig {
             single_crack_ply: 0,
             max_insertions_per_round: default_max_insertions(),
             growth_stress: GrowthStress::default(),
+            block_growth: true,
         }
     }
 }

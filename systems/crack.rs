@@ -8,7 +8,8 @@
 //! * **Blocking**: no crack enters an element that shares a node with an element cut by a
 //!   different crack of the same ply; an element hosts at most one crack. The one exception is
 //!   joining: when the only other crack nearby is collinear and its tip faces the same element,
-//!   the element continues one crack and the two merge into one instance.
+//!   the element continues one crack and the two merge into one instance. With
+//!   `cracking.block_growth = false` (a study option) the rule applies to new cracks only.
 //! * **Order**: candidates in decreasing f (ties by ply, then quad), re-checked after each
 //!   insertion. Within one round, continuations of existing tips come first (repeated while they
 //!   progress), then at most one new crack per ply (the unblocked element of highest f) with its
@@ -179,7 +180,8 @@ pub fn augment_elements(world: &mut World) {
                     }
                     _ => None,
                 };
-                if !others.is_empty() && join.is_none() {
+                // `cracking.block_growth = false`: a tip's continuation is not blocked.
+                if !others.is_empty() && join.is_none() && (case.cracking.block_growth || own.is_none()) {
                     continue;
                 }
                 if let Some(c) = insert_element(
