@@ -317,8 +317,8 @@ pub struct CrackingConfig {
     /// default, DESIGN to the letter: no crack enters an element that shares a node with an
     /// element cut by another crack of the same ply, its own tip's continuation included).
     /// false: a crack tip may continue into the uncut element ahead of it whatever cuts the
-    /// elements around it; new cracks keep the rule. A study option (README "Mesh: three
-    /// element sizes"): on the finer meshes a short split on the row beside the main split,
+    /// elements around it; new cracks keep the rule. A study option (README "Mesh: the fine
+    /// case"): on the finer meshes a short split on the row beside the main split,
     /// ahead of its tip, arrests the split for good.
     #[serde(default = "default_true")]
     pub block_growth: bool,

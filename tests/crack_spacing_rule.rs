@@ -1,6 +1,6 @@
 //! DESIGN.md 3.3's minimum-spacing rule ("no crack may enter an element that shares a node with
 //! an element cut by a different crack instance of the same ply") and its study switch
-//! `cracking.block_growth` (README "Mesh: three element sizes"): true, the default, applies the
+//! `cracking.block_growth` (README "Mesh: the fine case"): true, the default, applies the
 //! rule to a crack tip's continuation too; false applies it to new cracks only.
 //!
 //! ```text
