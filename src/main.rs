@@ -154,11 +154,15 @@ impl RunFlags {
 const EXIT_INPUT: u8 = 2;
 const EXIT_STOPPED: u8 = 3;
 
-fn load(path: &PathBuf) -> Result<CaseConfig, ExitCode> {
-    CaseConfig::load(path).map_err(|e| {
-        eprintln!("afem: invalid input: {e}");
-        ExitCode::from(EXIT_INPUT)
-    })
+/// The case at `path` with the overrides `sets` (`--set KEY=VALUE`) applied, validated once;
+/// an error is printed and becomes the input exit code.
+fn load(path: &PathBuf, sets: &[String]) -> Result<CaseConfig, ExitCode> {
+    CaseConfig::load(path)
+        .and_then(|c| c.with_overrides(sets))
+        .map_err(|e| {
+            eprintln!("afem: invalid input: {e}");
+            ExitCode::from(EXIT_INPUT)
+        })
 }
 
 fn main() -> ExitCode {
@@ -260,12 +264,8 @@ fn main() -> ExitCode {
             }
         }
         Command::Check { case, sets } => {
-            let case = match load(&case).map(|c| c.with_overrides(&sets)) {
-                Ok(Ok(c)) => c,
-                Ok(Err(e)) => {
-                    eprintln!("afem: invalid input: {e}");
-                    return ExitCode::from(EXIT_INPUT);
-                }
+            let case = match load(&case, &sets) {
+                Ok(c) => c,
                 Err(code) => return code,
             };
             match build_world(&case, 1) {
@@ -324,16 +324,9 @@ fn main() -> ExitCode {
             sets.extend(increments.map(|n| format!("load.increments={n}")));
             sets.extend(max_displacement.map(|u| format!("load.max_displacement={u:?}")));
             sets.extend(element_size.map(|h| format!("mesh.element_size={h:?}")));
-            let case = match load(&case) {
+            let case = match load(&case, &sets) {
                 Ok(c) => c,
                 Err(code) => return code,
-            };
-            let case = match case.with_overrides(&sets) {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!("afem: invalid input: {e}");
-                    return ExitCode::from(EXIT_INPUT);
-                }
             };
             let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&case.name));
             catch_ctrl_c();

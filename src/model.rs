@@ -449,15 +449,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
     world.insert_resource(crate::output::PatternSink::default());
     world.insert_resource(crate::output::RuptureSink::default());
     world.insert_resource(crate::systems::solve::DamageChanged(false));
-    world.insert_resource(crate::systems::solve::LastResidual(0.0, 0.0));
-    world.insert_resource(crate::systems::solve::StalledIncrements(0));
-    world.insert_resource(crate::systems::solve::CycleSavings::default());
-    world.insert_resource(crate::systems::solve::SecantExtrapolations::default());
-    world.insert_resource(crate::systems::solve::ChordSteps::default());
-    world.insert_resource(crate::systems::solve::RunawayIterates::default());
-    world.insert_resource(crate::systems::solve::RunawayRetryDrag::default());
-    world.insert_resource(crate::systems::solve::DragRetries::default());
-    world.insert_resource(crate::systems::solve::BestIterate::default());
+    crate::systems::solve::SolveLedgers::default().restore(&mut world);
     world.insert_resource(crate::pipeline::RelaxationSteps::default());
     world.insert_resource(crate::pipeline::RuptureSteps::default());
     world.insert_resource(crate::resources::AssemblyOrder::default());

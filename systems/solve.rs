@@ -89,8 +89,8 @@ pub struct ChordSteps(pub usize);
 /// state take them through this one value: the stepper's snapshot before an attempt, put back
 /// when the attempt is abandoned on interruption (`pipeline`), and the restart file
 /// (`checkpoint`, whose byte layout is these fields in this order). A new ledger resource of
-/// the solve goes here, so that neither misses it.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+/// the solve goes here, so that neither misses it (and the model starts from its default).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SolveLedgers {
     /// [`LastResidual`].
     pub last_residual: LastResidual,
