@@ -517,6 +517,19 @@ pub struct SolverConfig {
     /// Default: equal to `residual_tolerance` (disabled).
     #[serde(default)]
     pub stall_tolerance: Option<f64>,
+    /// Tolerance of the intermediate equilibria of a fibre-rupture cascade (-, relative residual
+    /// in (0, 1); default: none, every equilibrium to `residual_tolerance`). Once a damage round
+    /// of a load level has ruptured fibres, the load level goes on round by round at fixed U
+    /// (the rupture step, or a step at held U), each equilibrium followed by a damage round that
+    /// ruptures more elements: such an equilibrium only decides which elements rupture next.
+    /// With this set, the equilibria after a rupture are solved to this tolerance (the energy
+    /// tolerance to at most 1e-6). When a damage round then changes nothing, the same state is
+    /// solved on to `residual_tolerance` and the damage round runs again: the load level ends
+    /// only at an equilibrium of the full tolerance (or the stall rule), as without it. The
+    /// equilibria before the first rupture are untouched, so the path to the peak is the same
+    /// bit for bit.
+    #[serde(default)]
+    pub cascade_tolerance: Option<f64>,
     /// Largest number of damage/re-equilibration rounds at one load level (-). Default 50.
     #[serde(default = "default_rounds")]
     pub max_damage_rounds: usize,
@@ -617,6 +630,7 @@ impl Default for SolverConfig {
             secant_extrapolation: default_extrapolation(),
             secant_factor_reuse: default_secant_factor_reuse(),
             stall_tolerance: None,
+            cascade_tolerance: None,
             viscosity: 0.0,
             relaxation_steps: 0,
             path_following: PathFollowing::default(),
@@ -1143,6 +1157,12 @@ impl CaseConfig {
             false,
         )?;
         c.range("solver.viscosity", self.solver.viscosity, 0.0, 1e9, false, false)?;
+        if let Some(t) = self.solver.stall_tolerance {
+            c.range("solver.stall_tolerance", t, 0.0, 1.0, true, true)?;
+        }
+        if let Some(t) = self.solver.cascade_tolerance {
+            c.range("solver.cascade_tolerance", t, 0.0, 1.0, true, true)?;
+        }
         if let Some(t) = self.solver.dissipation_step {
             c.range("solver.dissipation_step", t, 0.0, 1e9, true, false)?;
         }

@@ -358,16 +358,40 @@ pub fn solve_equilibrium(world: &mut World) {
     }
     // (mechanical energy U + D at the last equilibrium, ruptures pending before its damage round)
     let mut before: Option<(f64, usize)> = None;
+    // What the last pass booked the rupture release from: (U + D, ruptures pending, work done
+    // since). A polish pass re-books those ruptures over both passes, so that the release of a
+    // cascade round is the drop to the equilibrium of the full tolerance, not to the relaxed
+    // state (whose remainder no law would book).
+    let mut booked_from: Option<(f64, usize, f64)> = None;
     // Set once a damage round ruptured fibres: the rest of the increment is re-equilibrated at
     // fixed U. A rupture is brittle (it releases a finite energy at once, far more than τ), so
     // the constraint cannot be met on the failure branch; kept on, it found the unloading root
     // instead (measured on the DNT: the specimen unloaded elastically to 10 MPa). At fixed U the
     // rupture cascade runs round by round and the load drops, as under displacement control.
     let mut hold_u = false;
-    for round in 0..settings.max_damage_rounds {
+    // `solver.cascade_tolerance`: the settings of an equilibrium after fibre ruptures of this
+    // load level, whether the last pass was solved with them, and whether the current pass
+    // takes the state of the last one on to the full tolerance (its damage round changed
+    // nothing). A pass is one equilibrium and its damage round; `round` counts the damage rounds
+    // that changed the model.
+    let relaxed = cascade_settings(&settings);
+    let ruptures_at_start = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
+    let mut polish = false;
+    let mut round = 0usize;
+    let mut pass = 0usize;
+    while round < settings.max_damage_rounds {
         eq.rounds = round + 1;
         let round_arc = if hold_u { None } else { arc };
-        let mut result = newton_with_fallback(world, &settings, round == 0, round_arc);
+        let in_cascade = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len() > ruptures_at_start;
+        let pass_settings = match &relaxed {
+            Some(r) if in_cascade && !polish => r,
+            _ => &settings,
+        };
+        let last_relaxed = relaxed.is_some() && in_cascade && !polish;
+        if polish {
+            debug_phase("polish (solver.cascade_tolerance)");
+        }
+        let mut result = newton_with_fallback(world, pass_settings, pass == 0, round_arc);
         if let Err((iters, msg)) = &result {
             if msg == FALLBACK_TO_DISPLACEMENT {
                 // The committed state responds elastically (the dissipation predictor is not
@@ -376,7 +400,7 @@ pub fn solve_equilibrium(world: &mut World) {
                 eq.iterations += iters;
                 eq.fell_back_to_displacement = true;
                 prepare_displacement_step(world);
-                result = newton_with_fallback(world, &settings, true, None);
+                result = newton_with_fallback(world, pass_settings, true, None);
             }
         }
         match result {
@@ -425,8 +449,15 @@ pub fn solve_equilibrium(world: &mut World) {
             eq.first_forces = dofs.map.prescribed.iter().map(|&(d, _)| (d, sys.force[d])).collect();
         }
         let total = mechanical_energy(world);
-        if let Some((e_before, n_before)) = before {
+        if polish {
+            if let Some((e_before, n_before, work)) = booked_from {
+                let work = work + work_round;
+                book_rupture_release(world, n_before, e_before + work - total);
+                booked_from = Some((e_before, n_before, work));
+            }
+        } else if let Some((e_before, n_before)) = before {
             book_rupture_release(world, n_before, e_before + work_round - total);
+            booked_from = Some((e_before, n_before, work_round));
         }
         let n_pending = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
         before = Some((total, n_pending));
@@ -467,7 +498,19 @@ pub fn solve_equilibrium(world: &mut World) {
             }
             hold_u = true;
         }
-        if !world.resource::<DamageChanged>().0 {
+        pass += 1;
+        if world.resource::<DamageChanged>().0 {
+            round += 1;
+            polish = false;
+            continue;
+        }
+        if last_relaxed && eq.residual > settings.residual_tolerance {
+            // The damage round changed nothing on a state solved to the cascade tolerance: solve
+            // it on to the full one, and look at the damage again there.
+            polish = true;
+            continue;
+        }
+        {
             if let Some(c) = arc {
                 // The constraint has a second root on the unloading line when the tangent of
                 // the phase that converged exceeds k_u: refuse a step that unloaded without
@@ -521,6 +564,23 @@ pub fn solve_equilibrium(world: &mut World) {
         settings.max_damage_rounds
     ));
     world.insert_resource(eq);
+}
+
+/// Energy tolerance of an equilibrium solved to `solver.cascade_tolerance` (at most this): the
+/// energy error of a relative residual ρ is of order ρ², so 1e-6 goes with ρ = 1e-3, as in the
+/// secant phase's relaxed stop.
+const CASCADE_ENERGY_TOLERANCE: f64 = 1e-6;
+
+/// The solver settings of an equilibrium inside a fibre-rupture cascade under
+/// `solver.cascade_tolerance` ([`solve_equilibrium`]): the residual tolerance raised to it and
+/// the energy tolerance to at most [`CASCADE_ENERGY_TOLERANCE`]. None when it is unset or not
+/// above `residual_tolerance`.
+pub fn cascade_settings(s: &crate::config::SolverConfig) -> Option<crate::config::SolverConfig> {
+    let t = s.cascade_tolerance.filter(|&t| t > s.residual_tolerance)?;
+    let mut r = s.clone();
+    r.residual_tolerance = t;
+    r.energy_tolerance = r.energy_tolerance.max(CASCADE_ENERGY_TOLERANCE);
+    Some(r)
 }
 
 /// The condensed unloading stiffness k_u = dP/dU of the current (committed) state (N/mm): the
@@ -622,7 +682,9 @@ fn mechanical_energy(world: &mut World) -> f64 {
 /// Fibre rupture happens at fixed displacement: the energy the structure releases while it
 /// re-equilibrates after the ruptures of the last damage round (the drop of U + D_other) is the
 /// rupture dissipation. It is shared among those elements in proportion to their fixed-strain
-/// release (computed when they ruptured).
+/// release (computed when they ruptured). Booking the same elements again (a polish pass of
+/// `solver.cascade_tolerance`) replaces their release and keeps the shares, since the weights
+/// are then the last booking (if that one was positive; else the shares become equal).
 fn book_rupture_release(world: &mut World, n_before: usize, release: f64) {
     let new: Vec<Entity> = world.resource::<crate::systems::damage::PendingDamage>().ruptured[n_before..].to_vec();
     if new.is_empty() {

@@ -317,3 +317,24 @@ fn element_size_beyond_the_mesh_limit() {
     let bad_key = afem(&["check", path, "--set", "mesh.elemnt_size=0.4"]);
     assert_rejected("check --set mesh.elemnt_size=0.4", &bad_key, &["elemnt_size"]);
 }
+
+/// Tolerances of the solver outside (0, 1) are refused naming the field, the value and the
+/// range (`afem check --set`); a value inside passes, so the rejection is the value's.
+#[test]
+fn solver_tolerances_out_of_range() {
+    let dir = tmp_dir("solver_tolerances");
+    let case = write_case(&dir, &base_strip());
+    for (field, value) in [
+        ("solver.cascade_tolerance", "1.5"),
+        ("solver.cascade_tolerance", "0"),
+        ("solver.stall_tolerance", "-0.001"),
+    ] {
+        let out = afem(&["check", case.to_str().unwrap(), "--set", &format!("{field}={value}")]);
+        assert_rejected(&format!("check --set {field}={value}"), &out, &[field, value, "(0, 1)"]);
+    }
+    for field in ["solver.cascade_tolerance", "solver.stall_tolerance"] {
+        let out = afem(&["check", case.to_str().unwrap(), "--set", &format!("{field}=1e-3")]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{field} = 1e-3 must be valid:\n{stderr}");
+    }
+}
