@@ -523,7 +523,7 @@ pub struct SolverConfig {
     /// (the rupture step, or a step at held U), each equilibrium followed by a damage round that
     /// ruptures more elements: such an equilibrium only decides which elements rupture next.
     /// With this set, the equilibria after a rupture are solved to this tolerance (the energy
-    /// tolerance to at most 1e-6). When a damage round then changes nothing, the same state is
+    /// tolerance raised to 1e-6 if below). When a damage round then changes nothing, the same state is
     /// solved on to `residual_tolerance` and the damage round runs again: the load level ends
     /// only at an equilibrium of the full tolerance (or the stall rule), as without it. The
     /// equilibria before the first rupture are untouched, so the path to the peak is the same

@@ -510,53 +510,51 @@ pub fn solve_equilibrium(world: &mut World) {
             polish = true;
             continue;
         }
-        {
-            if let Some(c) = arc {
-                // The constraint has a second root on the unloading line when the tangent of
-                // the phase that converged exceeds k_u: refuse a step that unloaded without
-                // booked dissipation, when it inserted no crack.
-                // Fibre ruptures count with their booked release (after the first rupture of the
-                // DNT the constraint found that root: measured, the specimen unloaded to 10 MPa).
-                let l = *world.resource::<crate::resources::LoadState>();
-                let mut booked =
-                    crate::resources::AssemblyOrder::sum_energy(world, |e| e.dissipated) - l.committed_dissipation;
-                let ruptured = world
-                    .resource::<crate::systems::damage::PendingDamage>()
-                    .ruptured
-                    .clone();
-                for e in &ruptured {
-                    booked += world
-                        .get::<crate::components::FibreRupture>(*e)
-                        .map(|f| f.dissipated_mj)
-                        .unwrap_or(0.0);
-                }
-                // A root far along the constraint: legitimate steps move U by less than the five
-                // largest displacement steps the stepper aims at (measured on the DNT: a step from
-                // U = 0.420 mm converged at U = −0.081 mm, in compression, with reverse shear
-                // plasticity booked as its dissipation). Refused; the halved τ finds the near root.
-                if (l.applied - c.u0).abs() > 0.5 * c.du_cap {
-                    eq.failure = Some(format!(
-                        "dissipation control: the step moved U by {:.3e} mm, more than five largest \
-                         displacement steps (a far root of the constraint)",
-                        l.applied - c.u0
-                    ));
-                    world.insert_resource(eq);
-                    return;
-                }
-                if (eq.rounds == 1 || !ruptured.is_empty()) && l.applied < c.u0 && booked < 0.1 * c.tau {
-                    eq.failure = Some(format!(
-                        "dissipation control: the step unloaded elastically (booked dissipation \
-                         {booked:.3e} mJ for τ = {:.3e} mJ)",
-                        c.tau
-                    ));
-                    world.insert_resource(eq);
-                    return;
-                }
+        if let Some(c) = arc {
+            // The constraint has a second root on the unloading line when the tangent of
+            // the phase that converged exceeds k_u: refuse a step that unloaded without
+            // booked dissipation, when it inserted no crack.
+            // Fibre ruptures count with their booked release (after the first rupture of the
+            // DNT the constraint found that root: measured, the specimen unloaded to 10 MPa).
+            let l = *world.resource::<crate::resources::LoadState>();
+            let mut booked =
+                crate::resources::AssemblyOrder::sum_energy(world, |e| e.dissipated) - l.committed_dissipation;
+            let ruptured = world
+                .resource::<crate::systems::damage::PendingDamage>()
+                .ruptured
+                .clone();
+            for e in &ruptured {
+                booked += world
+                    .get::<crate::components::FibreRupture>(*e)
+                    .map(|f| f.dissipated_mj)
+                    .unwrap_or(0.0);
             }
-            eq.converged = true;
-            world.insert_resource(eq);
-            return;
+            // A root far along the constraint: legitimate steps move U by less than the five
+            // largest displacement steps the stepper aims at (measured on the DNT: a step from
+            // U = 0.420 mm converged at U = −0.081 mm, in compression, with reverse shear
+            // plasticity booked as its dissipation). Refused; the halved τ finds the near root.
+            if (l.applied - c.u0).abs() > 0.5 * c.du_cap {
+                eq.failure = Some(format!(
+                    "dissipation control: the step moved U by {:.3e} mm, more than five largest \
+                     displacement steps (a far root of the constraint)",
+                    l.applied - c.u0
+                ));
+                world.insert_resource(eq);
+                return;
+            }
+            if (eq.rounds == 1 || !ruptured.is_empty()) && l.applied < c.u0 && booked < 0.1 * c.tau {
+                eq.failure = Some(format!(
+                    "dissipation control: the step unloaded elastically (booked dissipation \
+                     {booked:.3e} mJ for τ = {:.3e} mJ)",
+                    c.tau
+                ));
+                world.insert_resource(eq);
+                return;
+            }
         }
+        eq.converged = true;
+        world.insert_resource(eq);
+        return;
     }
     eq.ruptures_at_failure = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
     eq.failure = Some(format!(
@@ -566,14 +564,14 @@ pub fn solve_equilibrium(world: &mut World) {
     world.insert_resource(eq);
 }
 
-/// Energy tolerance of an equilibrium solved to `solver.cascade_tolerance` (at most this): the
-/// energy error of a relative residual ρ is of order ρ², so 1e-6 goes with ρ = 1e-3, as in the
-/// secant phase's relaxed stop.
+/// Energy tolerance of an equilibrium solved to `solver.cascade_tolerance` (raised to this when
+/// `solver.energy_tolerance` is smaller): the energy error of a relative residual ρ is of order
+/// ρ², so 1e-6 goes with ρ = 1e-3, as in the secant phase's relaxed stop.
 const CASCADE_ENERGY_TOLERANCE: f64 = 1e-6;
 
 /// The solver settings of an equilibrium inside a fibre-rupture cascade under
 /// `solver.cascade_tolerance` ([`solve_equilibrium`]): the residual tolerance raised to it and
-/// the energy tolerance to at most [`CASCADE_ENERGY_TOLERANCE`]. None when it is unset or not
+/// the energy tolerance to [`CASCADE_ENERGY_TOLERANCE`] (if below). None when it is unset or not
 /// above `residual_tolerance`.
 pub fn cascade_settings(s: &crate::config::SolverConfig) -> Option<crate::config::SolverConfig> {
     let t = s.cascade_tolerance.filter(|&t| t > s.residual_tolerance)?;
