@@ -442,13 +442,14 @@ pub fn validate_dir_with(out: &Path, ttext: &str, label: &Path) -> Result<Valida
     Ok(report)
 }
 
-/// `solver.residual_tolerance` of the run in `out` (its `case.toml`), else the default 1e-6.
+/// `solver.residual_tolerance` of the run in `out` (its `case.toml`), else the configuration's
+/// default.
 fn residual_tolerance(out: &Path) -> f64 {
     std::fs::read_to_string(out.join("case.toml"))
         .ok()
         .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
         .and_then(|t| t.get("solver")?.get("residual_tolerance")?.as_float())
-        .unwrap_or(1e-6)
+        .unwrap_or_else(|| crate::config::SolverConfig::default().residual_tolerance)
 }
 
 /// The report as a Markdown table.

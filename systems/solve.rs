@@ -573,7 +573,7 @@ const CASCADE_ENERGY_TOLERANCE: f64 = 1e-6;
 /// `solver.cascade_tolerance` ([`solve_equilibrium`]): the residual tolerance raised to it and
 /// the energy tolerance to [`CASCADE_ENERGY_TOLERANCE`] (if below). None when it is unset or not
 /// above `residual_tolerance`.
-pub fn cascade_settings(s: &crate::config::SolverConfig) -> Option<crate::config::SolverConfig> {
+fn cascade_settings(s: &crate::config::SolverConfig) -> Option<crate::config::SolverConfig> {
     let t = s.cascade_tolerance.filter(|&t| t > s.residual_tolerance)?;
     let mut r = s.clone();
     r.residual_tolerance = t;

@@ -102,15 +102,11 @@ fn plain() -> &'static Run {
     PLAIN.get_or_init(|| run(None))
 }
 
-/// Every history column but the wall time, as bits.
-fn bits(m: &Measures) -> Vec<u64> {
+/// Every history column but the wall time, written out exactly (serde_json round-trips f64).
+fn bits(m: &Measures) -> String {
     let mut m = m.clone();
     m.wall_time_s = 0.0;
-    serde_json::to_vec(&m)
-        .expect("row serializes")
-        .iter()
-        .map(|&b| b as u64)
-        .collect()
+    serde_json::to_string(&m).expect("row serializes")
 }
 
 fn assert_same_drop(a: &Run, b: &Run, label: &str) {
