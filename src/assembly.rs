@@ -10,6 +10,8 @@
 //!   symmetric and the LDLᵀ factorization reads one triangle, so the upper one is not stored: the
 //!   scatter writes half the entries, and the LU fallback mirrors the triangle when it needs it.
 
+use nalgebra::DMatrix;
+
 /// Marker for a prescribed dof in `free_index`, or a skipped slot.
 pub const NONE: u32 = u32::MAX;
 
@@ -306,17 +308,21 @@ pub fn for_each_thread_range(out: &mut [f64], bounds: &[usize], fill: impl Fn(us
     });
 }
 
-/// Scatters one element's matrix into one range of the value array: `values[slot − lo] += k` for
-/// every slot in `lo .. lo + values.len()` (one thread's share of a parallel scatter; local entries
-/// in the upper triangle or on a prescribed dof have the slot [`NONE`] and are skipped).
+/// Scatters one element's matrix into one range of the value array: `values[slot − lo] += k_ab`
+/// for every slot in `lo .. lo + values.len()`, the entries taken in the slots' row-major order
+/// (one thread's share of a parallel scatter; local entries in the upper triangle or on a
+/// prescribed dof have the slot [`NONE`] and are skipped).
 #[inline]
-pub fn scatter_matrix_range(slots: &[u32], k: &[f64], lo: u32, values: &mut [f64]) {
+pub fn scatter_matrix_range(slots: &[u32], k: &DMatrix<f64>, lo: u32, values: &mut [f64]) {
     let len = values.len() as u32;
-    for (&slot, &kv) in slots.iter().zip(k) {
-        // NONE wraps far past len, like any slot below lo.
-        let local = slot.wrapping_sub(lo);
-        if local < len {
-            values[local as usize] += kv;
+    let n = k.nrows();
+    for (a, row) in slots.chunks_exact(n).enumerate() {
+        for (b, &slot) in row.iter().enumerate() {
+            // NONE wraps far past len, like any slot below lo.
+            let local = slot.wrapping_sub(lo);
+            if local < len {
+                values[local as usize] += k[(a, b)];
+            }
         }
     }
 }
@@ -338,8 +344,7 @@ pub fn scatter_vector_range(dofs: &[usize], f: &[f64], lo: usize, force: &mut [f
 /// The tangent predictor's term of one element: `rhs[free(a)] −= Σ_b k_ab du_b` over the
 /// prescribed dofs b with increments `du`.
 #[inline]
-pub fn scatter_predictor(map: &DofMap, dofs: &[usize], k: &[f64], du: &[f64], rhs: &mut [f64]) {
-    let n = dofs.len();
+pub fn scatter_predictor(map: &DofMap, dofs: &[usize], k: &DMatrix<f64>, du: &[f64], rhs: &mut [f64]) {
     for (b, &db) in dofs.iter().enumerate() {
         let dub = du[db];
         if dub == 0.0 || map.free_index[db] != NONE {
@@ -348,7 +353,7 @@ pub fn scatter_predictor(map: &DofMap, dofs: &[usize], k: &[f64], du: &[f64], rh
         for (a, &da) in dofs.iter().enumerate() {
             let i = map.free_index[da];
             if i != NONE {
-                rhs[i as usize] -= k[a * n + b] * dub;
+                rhs[i as usize] -= k[(a, b)] * dub;
             }
         }
     }
@@ -358,8 +363,7 @@ pub fn scatter_predictor(map: &DofMap, dofs: &[usize], k: &[f64], du: &[f64], rh
 /// (`u_d = û_d U`), `rhs[free(a)] −= Σ_b k_ab û_b` over prescribed b (the column `−K_fp û`) and
 /// `kuu += Σ_{a,b prescribed} û_a k_ab û_b` (the corner `ûᵀ K_pp û`).
 #[inline]
-pub fn scatter_border(map: &DofMap, dofs: &[usize], k: &[f64], u_hat: &[f64], rhs: &mut [f64], kuu: &mut f64) {
-    let n = dofs.len();
+pub fn scatter_border(map: &DofMap, dofs: &[usize], k: &DMatrix<f64>, u_hat: &[f64], rhs: &mut [f64], kuu: &mut f64) {
     for (b, &db) in dofs.iter().enumerate() {
         let ub = u_hat[db];
         if ub == 0.0 {
@@ -368,9 +372,9 @@ pub fn scatter_border(map: &DofMap, dofs: &[usize], k: &[f64], u_hat: &[f64], rh
         for (a, &da) in dofs.iter().enumerate() {
             let i = map.free_index[da];
             if i != NONE {
-                rhs[i as usize] -= k[a * n + b] * ub;
+                rhs[i as usize] -= k[(a, b)] * ub;
             } else {
-                *kuu += u_hat[da] * k[a * n + b] * ub;
+                *kuu += u_hat[da] * k[(a, b)] * ub;
             }
         }
     }
@@ -431,18 +435,19 @@ mod tests {
         // dofs 0, 3 prescribed with factors 1 and 0.5; 1, 2 free.
         let map = DofMap::new(4, &[(0, 1.0), (3, 0.5)]);
         let dofs = [0usize, 1, 2, 3];
-        let k: Vec<f64> = (0..16)
-            .map(|i| (i as f64 * 0.37).sin() + if i % 5 == 0 { 4.0 } else { 0.0 })
-            .collect();
+        let k = DMatrix::from_fn(4, 4, |a, b| {
+            let i = 4 * a + b;
+            (i as f64 * 0.37).sin() + if i % 5 == 0 { 4.0 } else { 0.0 }
+        });
         let u_hat = [1.0, 0.0, 0.0, 0.5];
         let mut rhs = vec![0.0; map.n_free];
         let mut kuu = 0.0;
         scatter_border(&map, &dofs, &k, &u_hat, &mut rhs, &mut kuu);
         for &(a, i) in [(1usize, 0usize), (2, 1)].iter() {
-            let expect = -(k[a * 4] * 1.0 + k[a * 4 + 3] * 0.5);
+            let expect = -(k[(a, 0)] * 1.0 + k[(a, 3)] * 0.5);
             assert!((rhs[i] - expect).abs() < 1e-15);
         }
-        let expect_kuu = k[0] + 0.5 * k[3] + 0.5 * k[12] + 0.25 * k[15];
+        let expect_kuu = k[(0, 0)] + 0.5 * k[(0, 3)] + 0.5 * k[(3, 0)] + 0.25 * k[(3, 3)];
         assert!((kuu - expect_kuu).abs() < 1e-14);
     }
 
@@ -481,8 +486,8 @@ mod tests {
                     .collect()
             })
             .collect();
-        let ks: Vec<Vec<f64>> = (0..40)
-            .map(|e| (0..16).map(|s| ((e * 16 + s) as f64 * 0.731).sin() * 1e3).collect())
+        let ks: Vec<DMatrix<f64>> = (0..40)
+            .map(|e| DMatrix::from_fn(4, 4, |a, b| ((e * 16 + 4 * a + b) as f64 * 0.731).sin() * 1e3))
             .collect();
         let mut whole = vec![0.0; 97];
         for (s, k) in slots.iter().zip(&ks) {

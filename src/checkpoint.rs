@@ -549,14 +549,6 @@ pub fn world_from(ck: &Checkpoint, threads: usize) -> Result<World, String> {
     Ok(world)
 }
 
-/// A zeroed local system for `n` dofs (the kernels fill it at the first evaluation).
-fn local_system(n: usize) -> LocalSystem {
-    LocalSystem {
-        k: vec![0.0; n * n],
-        f: vec![0.0; n],
-    }
-}
-
 /// Puts the saved state into `world`, freshly built from the same case by
 /// [`crate::model::build_world`] (and with nothing run on it yet).
 pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
@@ -625,7 +617,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
                 s.points.clone().into_owned(),
                 s.dofs.clone().into_owned(),
                 ScatterSlots::default(),
-                local_system(n),
+                LocalSystem::zeros(n),
                 s.energy,
             ));
         }
@@ -644,7 +636,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
                 s.index,
                 s.energy,
                 s.rupture,
-                local_system(n),
+                LocalSystem::zeros(n),
             ));
             if let Some(c) = &s.cut {
                 let cut = CutElement {
@@ -669,7 +661,7 @@ pub fn restore(world: &mut World, ck: &Checkpoint) -> Result<(), String> {
                 s.dofs.clone().into_owned(),
                 s.points.clone().into_owned(),
                 s.energy,
-                local_system(n),
+                LocalSystem::zeros(n),
             ));
         }
     }

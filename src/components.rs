@@ -77,13 +77,31 @@ impl ScatterSlots {
     }
 }
 
-/// Local tangent (row-major) and internal force of the last evaluation, written by the kernels.
-#[derive(Component, Clone, Debug, Default)]
+/// Local tangent and internal force of the last evaluation, written by the kernels: the element
+/// matrix is a nalgebra matrix, entry `k[(a, b)]` = ∂f_a/∂u_b over the element's local dofs
+/// ([`ElementDofs`] order).
+#[derive(Component, Clone, Debug)]
 pub struct LocalSystem {
-    /// Tangent, n×n row-major.
-    pub k: Vec<f64>,
-    /// Internal force, n.
-    pub f: Vec<f64>,
+    /// Tangent, n×n (N/mm).
+    pub k: nalgebra::DMatrix<f64>,
+    /// Internal force, n (N).
+    pub f: nalgebra::DVector<f64>,
+}
+
+impl LocalSystem {
+    /// A zeroed local system for `n` local dofs (the kernels fill it at the first evaluation).
+    pub fn zeros(n: usize) -> Self {
+        Self {
+            k: nalgebra::DMatrix::zeros(n, n),
+            f: nalgebra::DVector::zeros(n),
+        }
+    }
+}
+
+impl Default for LocalSystem {
+    fn default() -> Self {
+        Self::zeros(0)
+    }
 }
 
 /// Integration points of a ply element and their committed and trial states.

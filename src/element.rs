@@ -9,9 +9,17 @@
 //!   `(u_lower, u_upper)` ordered dofs.
 //!
 //! Node order is counter-clockwise; element dofs are interleaved `[u0x, u0y, u1x, u1y, ...]`.
+//! Element matrices are nalgebra matrices ([`Matrix8`] for one ply quadrilateral, `DMatrix` for
+//! the interface and crack-segment elements, whose size depends on the cuts), entry `k[(a, b)]` =
+//! ∂f_a/∂u_b; the kernels write into the caller's matrix and allocate nothing.
+
+use nalgebra::DMatrix;
 
 use crate::cohesive::{CohesiveLaw, CohesivePoint};
 use crate::material::{PlyLaw, PlyPoint};
+
+/// The 8×8 tangent of one ply quadrilateral (N/mm).
+pub type Matrix8 = nalgebra::SMatrix<f64, 8, 8>;
 
 /// Parent-domain integration point (ξ, η, weight).
 pub type ParentPoint = [f64; 3];
@@ -87,7 +95,7 @@ pub struct ElementEnergy {
 /// Ply quadrilateral at parent points `points` (weights include any sub-domain Jacobian factor:
 /// the physical weight is `w · det J(ξ, η)`).
 ///
-/// Writes the 8×8 tangent `k` (row-major) when one is given (`None`: the force, the trial states
+/// Writes the 8×8 tangent `k` ([`Matrix8`]) when one is given (`None`: the force, the trial states
 /// and the energies only, as before a chord step; the same numbers either way), the internal
 /// force `f` (8) and the trial states; returns the element energies. `committed`, `trial` and
 /// `points` have equal lengths.
@@ -100,7 +108,7 @@ pub fn quad4_ply(
     points: &[ParentPoint],
     committed: &[PlyPoint],
     trial: &mut [PlyPoint],
-    mut k: Option<&mut [f64; 64]>,
+    mut k: Option<&mut Matrix8>,
     f: &mut [f64; 8],
 ) -> ElementEnergy {
     if let Some(k) = k.as_deref_mut() {
@@ -144,10 +152,9 @@ pub fn quad4_ply(
             }
         }
         for a in 0..4 {
-            let (rx, ry) = ((2 * a) * 8, (2 * a + 1) * 8);
             for c in 0..8 {
-                k[rx + c] += (dx[a] * db[0][c] + dy[a] * db[2][c]) * dv;
-                k[ry + c] += (dy[a] * db[1][c] + dx[a] * db[2][c]) * dv;
+                k[(2 * a, c)] += (dx[a] * db[0][c] + dy[a] * db[2][c]) * dv;
+                k[(2 * a + 1, c)] += (dy[a] * db[1][c] + dx[a] * db[2][c]) * dv;
             }
         }
     }
@@ -344,7 +351,7 @@ pub fn secant_tangent(r: &crate::cohesive::CohesiveResponse, sep: [f64; 3], scal
 /// Local dofs: the lower ply block (8 dofs, or 16 = [ME1 | ME2] when the lower ply element is cut,
 /// `lower_len`), then the upper block (8 or 16). At point g the sliding is
 /// `Δ = Σ_a N_a (u_upper,a − u_lower,a)` with each ply's displacement taken from the mathematical
-/// element that covers g (DESIGN.md 3.3, interfaces over a cut element). `k` is n×n row-major with
+/// element that covers g (DESIGN.md 3.3, interfaces over a cut element). `k` is n×n with
 /// n = `u.len()`. Writes trial states and per-point outputs; returns energies.
 /// `k` is optional (`None`: no tangent, the same force, states and energies).
 #[allow(clippy::too_many_arguments)]
@@ -358,12 +365,13 @@ pub fn interface_kernel(
     committed: &[CohesivePoint],
     trial: &mut [CohesivePoint],
     out: &mut [InterfacePointOut],
-    mut k: Option<&mut [f64]>,
+    mut k: Option<&mut DMatrix<f64>>,
     f: &mut [f64],
 ) -> ElementEnergy {
     let n = u.len();
     if let Some(k) = k.as_deref_mut() {
-        k[..n * n].fill(0.0);
+        debug_assert_eq!(k.shape(), (n, n));
+        k.fill(0.0);
     }
     f[..n].fill(0.0);
     let mut energy = ElementEnergy::default();
@@ -417,10 +425,10 @@ pub fn interface_kernel(
                 for b in 0..4 {
                     let kab = sh[a] * sh[b] * kt[c] * da;
                     let (ia, ib) = (2 * a + c, 2 * b + c);
-                    k[(lo + ia) * n + lo + ib] += kab;
-                    k[(up + ia) * n + up + ib] += kab;
-                    k[(lo + ia) * n + up + ib] -= kab;
-                    k[(up + ia) * n + lo + ib] -= kab;
+                    k[(lo + ia, lo + ib)] += kab;
+                    k[(up + ia, up + ib)] += kab;
+                    k[(lo + ia, up + ib)] -= kab;
+                    k[(up + ia, lo + ib)] -= kab;
                 }
             }
         }
@@ -438,7 +446,7 @@ pub fn quad4_interface(
     committed: &[CohesivePoint; 4],
     trial: &mut [CohesivePoint; 4],
     out: &mut [InterfacePointOut; 4],
-    k: &mut [f64; 256],
+    k: &mut DMatrix<f64>,
     f: &mut [f64; 16],
 ) -> ElementEnergy {
     interface_kernel(
@@ -476,7 +484,7 @@ pub struct SegmentPointOut {
 /// K11 = K22 = ∫Γ Nᵀ Rᵀ Dcoh R N t dΓ,  K12 = K21 = −K11.
 /// ```
 ///
-/// `points` are (ξ, η, weight·length). Local dofs `[d1 (8) | d2 (8)]`; `k` 16×16 row-major.
+/// `points` are (ξ, η, weight·length). Local dofs `[d1 (8) | d2 (8)]`; `k` 16×16.
 /// `k` is optional (`None`: no tangent, the same force, states and energies).
 #[allow(clippy::too_many_arguments)]
 pub fn crack_segment(
@@ -490,11 +498,12 @@ pub fn crack_segment(
     committed: &[CohesivePoint],
     trial: &mut [CohesivePoint],
     out: &mut [SegmentPointOut],
-    mut k: Option<&mut [f64]>,
+    mut k: Option<&mut DMatrix<f64>>,
     f: &mut [f64],
 ) -> ElementEnergy {
     if let Some(k) = k.as_deref_mut() {
-        k[..256].fill(0.0);
+        debug_assert_eq!(k.shape(), (16, 16));
+        k.fill(0.0);
     }
     f[..16].fill(0.0);
     let mut energy = ElementEnergy::default();
@@ -544,10 +553,10 @@ pub fn crack_segment(
                     for j in 0..2 {
                         let kab = sh[a] * sh[b] * d[i][j] * dl;
                         let (ia, jb) = (2 * a + i, 2 * b + j);
-                        k[ia * 16 + jb] += kab;
-                        k[(8 + ia) * 16 + 8 + jb] += kab;
-                        k[ia * 16 + 8 + jb] -= kab;
-                        k[(8 + ia) * 16 + jb] -= kab;
+                        k[(ia, jb)] += kab;
+                        k[(8 + ia, 8 + jb)] += kab;
+                        k[(ia, 8 + jb)] -= kab;
+                        k[(8 + ia, jb)] -= kab;
                     }
                 }
             }
@@ -613,7 +622,7 @@ mod tests {
         let l = law();
         let c = [PlyPoint::default(); 4];
         let mut t = [PlyPoint::default(); 4];
-        let mut k = [0.0; 64];
+        let mut k = Matrix8::zeros();
         let mut f = [0.0; 8];
         quad4_ply(&xy, &u, 0.127, &l, &GAUSS_2X2, &c, &mut t, Some(&mut k), &mut f);
         let d = l.elastic_global();
@@ -635,7 +644,7 @@ mod tests {
         let mut ku = [0.0; 8];
         for i in 0..8 {
             for j in 0..8 {
-                ku[i] += k[i * 8 + j] * u[j];
+                ku[i] += k[(i, j)] * u[j];
             }
         }
         quad4_ply(&xy, &u, 0.127, &l, &GAUSS_2X2, &c, &mut t, Some(&mut k), &mut f);

@@ -494,10 +494,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
                     },
                     ElementDofs(dofs),
                     ScatterSlots::default(),
-                    LocalSystem {
-                        k: vec![0.0; 64],
-                        f: vec![0.0; 8],
-                    },
+                    LocalSystem::zeros(8),
                     PlyIntegration {
                         points: GAUSS_2X2.to_vec(),
                         committed: vec![PlyPoint::default(); 4],
@@ -533,10 +530,7 @@ pub fn build_world(case: &CaseConfig, threads: usize) -> Result<(World, ModelRep
                     },
                     ElementDofs(lower.chain(upper).collect()),
                     ScatterSlots::default(),
-                    LocalSystem {
-                        k: vec![0.0; 256],
-                        f: vec![0.0; 16],
-                    },
+                    LocalSystem::zeros(16),
                     InterfacePoints::gauss(),
                     EnergyState::default(),
                 )

@@ -136,14 +136,15 @@ pub fn assemble_plies(
             let xy = el.nodes.map(|n| nodes[n]);
             let ip = &mut *ip;
             let ls = &mut *ls;
-            let mut k = [0.0; 64];
+            let mut k = crate::element::Matrix8::zeros();
             let mut f = [0.0; 8];
             let split = cut.map(|c| c.split).unwrap_or(ip.points.len());
             let ranges = [(0, split), (split, ip.points.len())];
             let n_me = if cut.is_some() { 2 } else { 1 };
             let n = 8 * n_me;
+            debug_assert_eq!(ls.k.shape(), (n, n));
             if matrices {
-                ls.k[..n * n].fill(0.0);
+                ls.k.fill(0.0);
             }
             en.stored = 0.0;
             en.dissipated = 0.0;
@@ -167,7 +168,7 @@ pub fn assemble_plies(
                     ls.f[8 * m + a] = f[a];
                     if matrices {
                         for b in 0..8 {
-                            ls.k[(8 * m + a) * n + 8 * m + b] = k[a * 8 + b];
+                            ls.k[(8 * m + a, 8 * m + b)] = k[(a, b)];
                         }
                     }
                 }
@@ -219,8 +220,8 @@ pub fn assemble_segments(
                 &sp.committed,
                 &mut sp.trial,
                 &mut sp.out,
-                matrices.then_some(k.as_mut_slice()),
-                f,
+                matrices.then_some(k),
+                f.as_mut_slice(),
             );
             en.stored = e.stored;
             en.dissipated = e.dissipated;
@@ -274,8 +275,8 @@ pub fn assemble_interfaces(
                 &ip.committed,
                 &mut ip.trial,
                 &mut ip.out,
-                matrices.then_some(k.as_mut_slice()),
-                f,
+                matrices.then_some(k),
+                f.as_mut_slice(),
             );
             en.stored = e.stored;
             en.dissipated = e.dissipated;
@@ -326,7 +327,7 @@ pub fn scatter_residual(
             if spans_valid && (span[1] < lo32 || span[0] >= hi32) {
                 continue;
             }
-            crate::assembly::scatter_vector_range(d, &l.f, lo, force);
+            crate::assembly::scatter_vector_range(d, l.f.as_slice(), lo, force);
         }
     });
     if predictor {
@@ -378,11 +379,11 @@ pub fn scatter_tangent(
             sys.u_hat[d] = f;
         }
     }
-    let items: Vec<(&[usize], &ScatterSlots, &[f64])> = order
+    let items: Vec<(&[usize], &ScatterSlots, &nalgebra::DMatrix<f64>)> = order
         .entities
         .iter()
         .filter_map(|&e| q.get(e).ok())
-        .map(|(d, s, l)| (d.0.as_slice(), s, l.k.as_slice()))
+        .map(|(d, s, l)| (d.0.as_slice(), s, &l.k))
         .collect();
     if border {
         for &(d, _, k) in &items {

@@ -478,10 +478,7 @@ fn insert_element(
             },
             ElementDofs(vec![0; 16]),
             ScatterSlots::default(),
-            LocalSystem {
-                k: vec![0.0; 256],
-                f: vec![0.0; 16],
-            },
+            LocalSystem::zeros(16),
             EnergyState::default(),
         ))
         .id();
@@ -495,10 +492,7 @@ fn insert_element(
             poly: cut.poly.clone(),
             edges: [cut.edge_a, cut.edge_b],
         },
-        LocalSystem {
-            k: vec![0.0; 256],
-            f: vec![0.0; 16],
-        },
+        LocalSystem::zeros(16),
     ));
     // Interfaces above (this ply is the lower one) and below (upper one).
     for iface in [ply.checked_sub(1), Some(ply)].into_iter().flatten() {
@@ -565,8 +559,7 @@ fn rebuild_interface_points(world: &mut World, mesh: &MeshGeometry, topo: &Topol
     let ndof = 8 * (lower.len() + upper.len());
     drop(ip);
     if let Some(mut ls) = world.get_mut::<LocalSystem>(e) {
-        ls.k = vec![0.0; ndof * ndof];
-        ls.f = vec![0.0; ndof];
+        *ls = LocalSystem::zeros(ndof);
     }
 }
 

@@ -121,7 +121,7 @@ fn element_dofs(xy: &[[f64; 2]; 4], d: &[[f64; 2]; 4]) -> [f64; 16] {
 }
 
 struct Eval {
-    k: [f64; 256],
+    k: nalgebra::DMatrix<f64>,
     f: [f64; 16],
     trial: [CohesivePoint; 4],
     out: [InterfacePointOut; 4],
@@ -131,7 +131,7 @@ struct Eval {
 
 fn eval(xy: &[[f64; 2]; 4], u: &[f64; 16], l: InterfaceLaw<'_>, c: &[CohesivePoint; 4]) -> Eval {
     let mut e = Eval {
-        k: [f64::NAN; 256],
+        k: nalgebra::DMatrix::from_element(16, 16, f64::NAN),
         f: [f64::NAN; 16],
         trial: [CohesivePoint::default(); 4],
         out: [InterfacePointOut::default(); 4],
@@ -157,13 +157,13 @@ fn fd_error(xy: &[[f64; 2]; 4], u: &[f64; 16], l: InterfaceLaw<'_>, c: &[Cohesiv
         let (fp, fm) = (eval(xy, &up, l, c).f, eval(xy, &um, l, c).f);
         for i in 0..16 {
             let fd = (fp[i] - fm[i]) / (2.0 * h);
-            worst = worst.max((base.k[i * 16 + j] - fd).abs());
+            worst = worst.max((base.k[(i, j)] - fd).abs());
         }
     }
     let mut asym = 0.0f64;
     for i in 0..16 {
         for j in 0..16 {
-            asym = asym.max((base.k[i * 16 + j] - base.k[j * 16 + i]).abs());
+            asym = asym.max((base.k[(i, j)] - base.k[(j, i)]).abs());
         }
     }
     (worst / scale.max(1e-300), asym / scale.max(1e-300), scale)

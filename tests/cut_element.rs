@@ -137,10 +137,10 @@ fn ply_k(xy: &[[f64; 2]; 4], pts: &[[f64; 3]], u: &[f64; 8]) -> (DMatrix<f64>, [
     let law = ply_law();
     let c = vec![PlyPoint::default(); pts.len()];
     let mut t = c.clone();
-    let mut k = [0.0; 64];
+    let mut k = afem::element::Matrix8::zeros();
     let mut f = [0.0; 8];
     let e = quad4_ply(xy, u, T, &law, pts, &c, &mut t, Some(&mut k), &mut f);
-    (DMatrix::from_row_slice(8, 8, &k), f, e.stored)
+    (DMatrix::from_iterator(8, 8, k.iter().copied()), f, e.stored)
 }
 
 /// 16×16 segment tangent and force at u.
@@ -148,7 +148,7 @@ fn seg_k(c: &Cut, law: &dyn CohesiveLaw, u: &[f64; 16], committed: &[CohesivePoi
     let n = c.seg.len();
     let mut trial = vec![CohesivePoint::default(); n];
     let mut out = vec![SegmentPointOut::default(); n];
-    let mut k = vec![0.0; 256];
+    let mut k = DMatrix::zeros(16, 16);
     let mut f = vec![0.0; 16];
     crack_segment(
         u,
@@ -164,7 +164,7 @@ fn seg_k(c: &Cut, law: &dyn CohesiveLaw, u: &[f64; 16], committed: &[CohesivePoi
         Some(&mut k),
         &mut f,
     );
-    (DMatrix::from_row_slice(16, 16, &k), f)
+    (k, f)
 }
 
 fn block_diag(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
@@ -538,7 +538,7 @@ fn crack_segment_tangent_softening_fd() {
     let n = c.seg.len();
     let mut trial = vec![CohesivePoint::default(); n];
     let mut out = vec![SegmentPointOut::default(); n];
-    let mut k = vec![0.0; 256];
+    let mut k = DMatrix::zeros(16, 16);
     let mut f = vec![0.0; 16];
     crack_segment(
         &u,
@@ -572,11 +572,11 @@ fn crack_segment_tangent_softening_fd() {
         let (_, fm) = seg_k(&c, &law, &dn, &committed);
         for i in 0..16 {
             let fd = (fp[i] - fm[i]) / (2.0 * h);
-            worst = worst.max((fd - k[i * 16 + j]).abs() / kmax);
+            worst = worst.max((fd - k[(i, j)]).abs() / kmax);
         }
     }
     eprintln!("segment tangent vs FD on softening: worst {worst:.3e} of max |K| = {kmax:.3e}");
     assert!(worst <= 1e-5, "{worst:e}");
     // Negative entries on the diagonal: the tangent really is the softening one.
-    assert!((0..16).any(|i| k[i * 17] < 0.0));
+    assert!((0..16).any(|i| k[(i, i)] < 0.0));
 }

@@ -102,7 +102,7 @@ fn element_xy(p: &Patch, q: usize) -> [[f64; 2]; 4] {
 }
 
 /// Evaluates element q at nodal displacements `u` (global vector): (k, f, trial points).
-fn eval(p: &Patch, q: usize, u: &[f64], l: &PlyLaw) -> ([f64; 64], [f64; 8], [PlyPoint; 4]) {
+fn eval(p: &Patch, q: usize, u: &[f64], l: &PlyLaw) -> (afem::element::Matrix8, [f64; 8], [PlyPoint; 4]) {
     let xy = element_xy(p, q);
     let mut ue = [0.0; 8];
     for (a, &n) in p.quads[q].iter().enumerate() {
@@ -111,7 +111,7 @@ fn eval(p: &Patch, q: usize, u: &[f64], l: &PlyLaw) -> ([f64; 64], [f64; 8], [Pl
     }
     let committed = [PlyPoint::default(); 4];
     let mut trial = [PlyPoint::default(); 4];
-    let mut k = [0.0; 64];
+    let mut k = afem::element::Matrix8::zeros();
     let mut f = [0.0; 8];
     quad4_ply(
         &xy,
@@ -183,7 +183,7 @@ fn patch_test_with(p: &Patch, l: &PlyLaw, field: Linear, bc: impl Fn(usize, [f64
         let dofs: Vec<usize> = p.quads[q].iter().flat_map(|&n| [2 * n, 2 * n + 1]).collect();
         for (a, &da) in dofs.iter().enumerate() {
             for (b, &db) in dofs.iter().enumerate() {
-                kg[da * ndof + db] += k[a * 8 + b];
+                kg[da * ndof + db] += k[(a, b)];
             }
         }
     }

@@ -76,7 +76,7 @@ struct Element {
 
 /// Result of one element evaluation.
 struct Eval {
-    k: [f64; 64],
+    k: afem::element::Matrix8,
     f: [f64; 8],
     trial: [PlyPoint; 4],
 }
@@ -91,7 +91,7 @@ impl Element {
 
     fn eval(&self, u: &[f64; 8]) -> Eval {
         let mut e = Eval {
-            k: [0.0; 64],
+            k: afem::element::Matrix8::zeros(),
             f: [0.0; 8],
             trial: [PlyPoint::default(); 4],
         };
@@ -265,12 +265,12 @@ fn check_tangent(el: &Element, u: &[f64; 8], what: &str) -> f64 {
         let (fp, fm) = (el.eval(&up).f, el.eval(&um).f);
         for i in 0..8 {
             let fd = (fp[i] - fm[i]) / (2.0 * h);
-            let err = (fd - e0.k[i * 8 + j]).abs() / kmax;
+            let err = (fd - e0.k[(i, j)]).abs() / kmax;
             worst = worst.max(err);
             assert!(
                 err < 1e-5,
                 "{what}: K[{i}][{j}] = {} vs FD {fd} (relative {err:.2e})",
-                e0.k[i * 8 + j]
+                e0.k[(i, j)]
             );
         }
     }

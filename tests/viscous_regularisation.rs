@@ -29,7 +29,7 @@ fn law() -> YangCoxLaw {
 
 struct Out {
     f: Vec<f64>,
-    k: Vec<f64>,
+    k: nalgebra::DMatrix<f64>,
     trial: Vec<CohesivePoint>,
     viscous: f64,
     dissipated: f64,
@@ -48,7 +48,7 @@ fn eval_mode(u: &[f64; 16], committed: &[CohesivePoint], mode: CohesiveMode) -> 
     let pts = interface_gauss();
     let mut trial = committed.to_vec();
     let mut out = vec![InterfacePointOut::default(); pts.len()];
-    let (mut k, mut f) = (vec![0.0; 256], vec![0.0; 16]);
+    let (mut k, mut f) = (nalgebra::DMatrix::zeros(16, 16), vec![0.0; 16]);
     let e = interface_kernel(
         &SQUARE,
         u,
@@ -149,7 +149,7 @@ fn viscous_force(u: &[f64; 16], uc: &[f64; 16], z: f64) -> ([f64; 16], f64) {
 
 /// The element tangent `k` against central differences of `force` at `u` (relative 1e-5 of the
 /// largest entry, the step error).
-fn check_tangent(u: &[f64; 16], k: &[f64], force: impl Fn(&[f64; 16]) -> Vec<f64>) {
+fn check_tangent(u: &[f64; 16], k: &nalgebra::DMatrix<f64>, force: impl Fn(&[f64; 16]) -> Vec<f64>) {
     let h = 1e-9;
     let kscale = k.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     for j in 0..16 {
@@ -160,9 +160,9 @@ fn check_tangent(u: &[f64; 16], k: &[f64], force: impl Fn(&[f64; 16]) -> Vec<f64
         for i in 0..16 {
             let fd = (fp[i] - fm[i]) / (2.0 * h);
             assert!(
-                (k[i * 16 + j] - fd).abs() <= 1e-5 * kscale,
+                (k[(i, j)] - fd).abs() <= 1e-5 * kscale,
                 "K[{i},{j}] {} vs {fd}",
-                k[i * 16 + j]
+                k[(i, j)]
             );
         }
     }
