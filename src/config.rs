@@ -238,6 +238,11 @@ pub struct PlyConfig {
     /// Allow intra-ply cracks in this ply (A-FEM). Default true.
     #[serde(default = "default_true")]
     pub cracking: bool,
+    /// The material's Ramberg–Osgood shear law in this ply (false: linear shear in this ply
+    /// only, a study switch; `mechanisms.shear_nonlinearity = false` turns it off in every
+    /// ply). Default true.
+    #[serde(default = "default_true")]
+    pub shear_nonlinearity: bool,
 }
 
 /// Interfaces between consecutive plies.

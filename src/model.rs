@@ -153,7 +153,7 @@ pub fn ply_law(case: &CaseConfig, i: usize) -> PlyLaw {
         nu12: m.nu12,
         g12: m.g12,
         angle: p.angle_deg.to_radians(),
-        shear: if case.mechanisms.shear_nonlinearity {
+        shear: if case.mechanisms.shear_nonlinearity && p.shear_nonlinearity {
             m.shear_nonlinearity.map(|s| RambergOsgood {
                 g12: m.g12,
                 tau0: s.tau0,

@@ -29,6 +29,11 @@
 //!   `nominal_strain_x` = U/L is checked exactly (1e-12: it is the average of ∂u/∂x);
 //! * `afem run` writes `nominal_strain_x` and `nominal_strain_y` columns to history.csv, equal
 //!   (1e-12 relative) to the in-process history.
+//! * The per-ply switch `plies[1].shear_nonlinearity = false` (the −45° ply linear in shear, the
+//!   +45° ply Ramberg–Osgood): the centre element of the linear ply has γ12 = τ12/G12 to 1e-9
+//!   at every increment, the other ply's centre follows the RO curve at its own
+//!   |τ12| within 2 %, and once the RO ply yields (σ > 60 MPa) the linear ply carries the larger
+//!   |τ12| (the plies share the strain; at equal γ12 the linear law gives the larger stress).
 
 use std::path::{Path, PathBuf};
 
@@ -62,10 +67,13 @@ struct Centre {
 type Row = (f64, f64, f64, f64, Vec<Centre>);
 
 fn run() -> (Vec<Row>, Termination, f64) {
-    let case = CaseConfig::load(&case_path()).expect("case loads");
+    run_with(&CaseConfig::load(&case_path()).expect("case loads"))
+}
+
+fn run_with(case: &CaseConfig) -> (Vec<Row>, Termination, f64) {
     let t0 = std::time::Instant::now();
     let mut rows: Vec<Row> = Vec::new();
-    let out = run_case(&case, &RunOptions::in_memory(1), |world| {
+    let out = run_case(case, &RunOptions::in_memory(1), |world| {
         let mesh = world.resource::<MeshGeometry>();
         let nodes = &mesh.mesh.nodes;
         let (cx, cy) = (5.0, 5.0);
@@ -180,6 +188,53 @@ fn pm45_follows_ramberg_osgood_in_the_centre() {
         100.0 * e_gn,
         100.0 * e_nom
     );
+}
+
+#[test]
+fn linear_shear_in_one_ply_only() {
+    let mut case = CaseConfig::load(&case_path()).expect("case loads");
+    case.plies[1].shear_nonlinearity = false;
+    case.validate().expect("valid");
+    let (rows, termination, _) = run_with(&case);
+    assert_eq!(termination, Termination::ReachedMaxDisplacement);
+    let mut yielded = 0;
+    for (sigma, _, _, _, centre) in &rows {
+        let (ro, lin) = (&centre[0], &centre[1]);
+        let (tau_l, gam_l) = (lin.stress_local[2], lin.strain_local[2]);
+        assert!(
+            (gam_l - tau_l / G12).abs() <= 1e-9 * gam_l.abs().max(1e-12),
+            "σ {sigma}: the linear ply's γ12 {gam_l} vs τ12/G12 {}",
+            tau_l / G12
+        );
+        let tau = ro.stress_local[2].abs();
+        let gam = ro.strain_local[2].abs();
+        assert!(
+            (gam - gamma_ro(tau)).abs() <= 0.02 * gamma_ro(tau),
+            "σ {sigma}: the RO ply's γ12 {gam} vs γ_RO(τ12) {}",
+            gamma_ro(tau)
+        );
+        if *sigma > 60.0 {
+            yielded += 1;
+            assert!(
+                tau_l.abs() > tau,
+                "σ {sigma}: linear ply |τ12| {} vs RO ply {tau}",
+                tau_l.abs()
+            );
+        }
+    }
+    assert!(yielded >= 3, "the run must pass 60 MPa for several increments");
+}
+
+/// The switch reaches the ply laws: the −45° ply without its RO law, the +45° ply with it, and
+/// the global mechanism switch over both.
+#[test]
+fn per_ply_switch_sets_the_ply_law() {
+    let mut case = CaseConfig::load(&case_path()).expect("case loads");
+    case.plies[1].shear_nonlinearity = false;
+    assert!(afem::model::ply_law(&case, 0).shear.is_some());
+    assert!(afem::model::ply_law(&case, 1).shear.is_none());
+    case.mechanisms.shear_nonlinearity = false;
+    assert!(afem::model::ply_law(&case, 0).shear.is_none());
 }
 
 #[test]
