@@ -316,7 +316,11 @@ pub fn for_each_thread_range(out: &mut [f64], bounds: &[usize], fill: impl Fn(us
 pub fn scatter_matrix_range(slots: &[u32], k: &DMatrix<f64>, lo: u32, values: &mut [f64]) {
     let len = values.len() as u32;
     let n = k.nrows();
-    for (a, row) in slots.chunks_exact(n).enumerate() {
+    if n == 0 {
+        return;
+    }
+    debug_assert_eq!(slots.len(), n * n, "slots built for another element size");
+    for (a, row) in slots.chunks_exact(n).take(n).enumerate() {
         for (b, &slot) in row.iter().enumerate() {
             // NONE wraps far past len, like any slot below lo.
             let local = slot.wrapping_sub(lo);
