@@ -61,6 +61,15 @@ impl RunOptions {
             checkpoint_interval_s: None,
         }
     }
+
+    /// A run writing its files to `dir`, without the recording or restart files, on `threads`
+    /// kernel threads (tests that read the output files).
+    pub fn in_folder(dir: std::path::PathBuf, threads: usize) -> Self {
+        Self {
+            out_dir: Some(dir),
+            ..Self::in_memory(threads)
+        }
+    }
 }
 
 /// `summary.json`.

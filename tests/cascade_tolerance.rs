@@ -59,12 +59,7 @@ struct Run {
 
 fn run(cascade: Option<f64>) -> Run {
     let dir = std::env::temp_dir().join(format!("afem_cascade_tolerance_{}_{cascade:?}", std::process::id()));
-    let opts = RunOptions {
-        out_dir: Some(dir.clone()),
-        threads: 1,
-        rerun: false,
-        checkpoint_interval_s: None,
-    };
+    let opts = RunOptions::in_folder(dir.clone(), 1);
     let o = run_case(&case(cascade), &opts, |_| {}).expect("run");
     let world = &o.world;
     let rows = world.resource::<History>().rows.clone();

@@ -51,12 +51,7 @@ fn run_variant(name: &str, edit: impl Fn(&mut CaseConfig)) -> String {
     let mut c = CaseConfig::load(&p).expect("case loads");
     edit(&mut c);
     let dir = std::env::temp_dir().join(format!("afem_dnt_drop_{name}_{}", std::process::id()));
-    let opts = RunOptions {
-        out_dir: Some(dir.clone()),
-        threads: 2,
-        rerun: false,
-        checkpoint_interval_s: None,
-    };
+    let opts = RunOptions::in_folder(dir.clone(), 2);
     let o = run_case(&c, &opts, |_| {}).expect("run");
     let rows = &o.world.resource::<History>().rows;
     let peak = rows.iter().map(|r| r.nominal_stress_mpa).fold(0.0, f64::max);

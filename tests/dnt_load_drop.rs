@@ -66,12 +66,7 @@ fn the_ligament_ruptures_and_the_load_drops() {
     let c = case();
     let du_min = c.load.max_displacement / c.load.increments as f64 * c.load.min_increment_fraction;
     let dir = std::env::temp_dir().join(format!("afem_dnt_load_drop_{}", std::process::id()));
-    let opts = RunOptions {
-        out_dir: Some(dir.clone()),
-        threads: 1,
-        rerun: false,
-        checkpoint_interval_s: None,
-    };
+    let opts = RunOptions::in_folder(dir.clone(), 1);
     let o = run_case(&c, &opts, |_| {}).expect("run");
     let world = &o.world;
     let rows = &world.resource::<History>().rows;

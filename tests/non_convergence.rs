@@ -262,12 +262,7 @@ fn a_relaxation_at_rest_names_the_failing_loading_attempt() {
     let mut case = CaseConfig::load(&write_case(&dir)).expect("written case loads");
     case.solver.viscosity = 0.6;
     case.solver.relaxation_steps = 5;
-    let opts = RunOptions {
-        out_dir: None,
-        threads: 1,
-        rerun: false,
-        checkpoint_interval_s: None,
-    };
+    let opts = RunOptions::in_memory(1);
     let o = run_case(&case, &opts, |_| {}).expect("the run stops cleanly");
     let Termination::NoConvergence(msg) = &o.termination else {
         panic!("expected no convergence, got {:?}", o.termination);

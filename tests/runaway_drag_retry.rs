@@ -44,12 +44,7 @@ fn the_fine_dnt_step_that_ran_away_converges_with_the_drag_retry() {
     // U_max stays that of the case (it sets the pseudo-time Δt = ΔU/U_max of the viscous term):
     // the run is stopped after its 12th increment, as by Ctrl-C.
     let dir = std::env::temp_dir().join(format!("afem_drag_retry_{}", std::process::id()));
-    let opts = RunOptions {
-        out_dir: Some(dir.clone()),
-        threads: 2,
-        rerun: false,
-        checkpoint_interval_s: None,
-    };
+    let opts = RunOptions::in_folder(dir.clone(), 2);
     let o = run_case(&c, &opts, |w| {
         if w.resource::<History>().rows.len() >= 12 {
             INTERRUPTED.store(true, Ordering::SeqCst);
