@@ -13,7 +13,6 @@
 //! 4. time repeated assemblies, a factorization and a solve;
 //! 5. time one elastic increment through the whole pipeline.
 
-use std::path::Path;
 use std::time::Instant;
 
 use afem::config::CaseConfig;
@@ -41,7 +40,7 @@ fn main() {
     if sizes.is_empty() {
         sizes = vec![0.2, 0.1];
     }
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let path = afem::source_root().join("assets/dnt_baseline.toml");
     println!("threads {threads}");
     println!("le_mm,dofs,free_dofs,nnz,pattern_s,symbolic_s,assembly_s,numeric_s,solve_s,increment_s,peak_rss_mib");
     for h in sizes {

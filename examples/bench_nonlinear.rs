@@ -15,15 +15,13 @@
 //! 2. run it in process without output files;
 //! 3. print the counters and stage timers.
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::resources::{GlobalSystem, History, StageTimers};
 use afem::run::{peak_rss_mib, run_case, RunOptions};
 
 fn main() {
     let short = std::env::args().any(|a| a == "--short");
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = afem::source_root();
     println!("case,increments,newton_iterations,mean_iterations,ms_per_iteration,elements_ms,scatter_ms,numeric_ms,solve_ms,symbolic_analyses,pattern_builds,augment_rounds,insertions,augment_s,termination,wall_s,peak_rss_mib");
     let variants: [(&str, &str); 3] = [
         ("cut_ply", "assets/verification/cut_ply_delamination.toml"),

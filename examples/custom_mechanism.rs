@@ -18,8 +18,6 @@
 //! The energy ledger does not know this mechanism's dissipation (it is not booked), so the run
 //! reports the balance error it leaves; a real mechanism would book it as the built-in ones do.
 
-use std::path::Path;
-
 use afem::components::{ElementAverage, InitiationIndex, LocalSystem, PlyElement, PlyParams};
 use afem::config::CaseConfig;
 use afem::pipeline::{DamageRound, DamageStage, NewtonIteration, NewtonStage};
@@ -78,7 +76,7 @@ fn apply_matrix_damage(mut q: Query<(&MatrixDamage, &mut LocalSystem)>) {
 fn main() {
     // Step 1: the case.
     let short = std::env::var_os("AFEM_EXAMPLE_SHORT").is_some();
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cross_ply_strip.toml");
+    let path = afem::source_root().join("assets/cross_ply_strip.toml");
     let mut case = CaseConfig::load(&path).expect("case");
     case.mechanisms.intra_ply_cracking = false;
     case.mesh.element_size = if short { 0.25 } else { 0.1 };

@@ -13,7 +13,7 @@
 //! 2. run it with output files and a per-increment callback;
 //! 3. print the summary.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use afem::config::CaseConfig;
 use afem::resources::Measures;
@@ -22,7 +22,7 @@ use afem::run::{run_case, RunOptions};
 fn main() {
     // Step 1.
     let short = std::env::var_os("AFEM_EXAMPLE_SHORT").is_some();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = afem::source_root();
     let mut case = CaseConfig::load(&root.join("assets/dnt_baseline.toml")).expect("case");
     if short {
         case.mesh.element_size = 0.4;

@@ -15,8 +15,6 @@
 //! 3. summarise each crack's ghost-node set;
 //! 4. print the most damaged cohesive segments and the delamination measures.
 
-use std::path::Path;
-
 use afem::components::{CohesiveSegment, CrackInstance, GhostNodeSet, SegmentPoints};
 use afem::config::CaseConfig;
 use afem::resources::History;
@@ -40,7 +38,7 @@ fn main() {
         })
     } else {
         let short = std::env::var_os("AFEM_EXAMPLE_SHORT").is_some();
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+        let path = afem::source_root().join("assets/dnt_baseline.toml");
         let mut case = CaseConfig::load(&path).expect("case");
         case.mesh.element_size = if short { 0.4 } else { 0.2 };
         case.load.max_displacement = 0.25;

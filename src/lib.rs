@@ -16,6 +16,22 @@
 /// files as they read them).
 pub const RERUN_SDK_VERSION: &str = "0.36.3";
 
+/// The root of afem's source tree, where its `assets/` are: the `CARGO_MANIFEST_DIR` of the
+/// running process when cargo started it from afem's package (`cargo run`, `cargo test`, `cargo
+/// run --example`), else the directory the build was compiled in. The tests and examples read
+/// their case files through it, so a build shared between two checkouts (one cargo target
+/// directory, artefacts newer than the second checkout's sources) reads the checkout it runs
+/// in, not the one it was compiled in.
+pub fn source_root() -> std::path::PathBuf {
+    let is_afem = |p: &std::path::Path| {
+        std::fs::read_to_string(p.join("Cargo.toml")).is_ok_and(|t| t.lines().any(|l| l.trim() == "name = \"afem\""))
+    };
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(std::path::PathBuf::from)
+        .filter(|p| is_afem(p))
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+}
+
 pub mod assembly;
 pub mod checkpoint;
 pub mod cohesive;

@@ -865,7 +865,7 @@ mod tests {
     /// exact. Case: `assets/verification/notched_rupture.toml`.
     #[test]
     fn rollback_clears_a_rupture_saved_by_a_later_cut() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/notched_rupture.toml");
+        let path = crate::source_root().join("assets/verification/notched_rupture.toml");
         let case = CaseConfig::load(&path).expect("case loads");
         let (mut world, _) = crate::model::build_world(&case, 1).expect("world builds");
         let e = world

@@ -208,10 +208,10 @@ fn within(v: f64, r: [f64; 2]) -> bool {
     v >= r[0] && v <= r[1]
 }
 
-/// The default targets file of the repository (`assets/reference/dnt_targets.toml` of the source
-/// tree the binary was built from; it need not exist where the binary runs: [`BUILTIN_TARGETS`]).
+/// The default targets file of the repository (`assets/reference/dnt_targets.toml` under
+/// [`crate::source_root`]; it need not exist where the binary runs: [`BUILTIN_TARGETS`]).
 pub fn default_targets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(BUILTIN_TARGETS_PATH)
+    crate::source_root().join(BUILTIN_TARGETS_PATH)
 }
 
 /// Where [`BUILTIN_TARGETS`] comes from, relative to the source tree.

@@ -20,7 +20,7 @@ fn tmp_dir(name: &str) -> PathBuf {
 
 fn material_card() -> String {
     // Absolute path: `material_files` are resolved relative to the case file.
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    afem::source_root()
         .join("assets/materials/e_glass_913.toml")
         .display()
         .to_string()

@@ -32,7 +32,6 @@
 //!   last rupture round's release down to the final state: without it the release from the
 //!   loose state on went unbooked, 12.2 % of the work (measured); bound 5 %.
 
-use std::path::Path;
 use std::sync::OnceLock;
 
 use afem::components::{FibreRupture, PlyElement};
@@ -42,7 +41,7 @@ use afem::resources::{History, Measures};
 use afem::run::{run_case, RunOptions};
 
 fn case(cascade: Option<f64>) -> CaseConfig {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
+    let p = afem::source_root().join("assets/verification/dnt_short.toml");
     let mut c = CaseConfig::load(&p).expect("case loads");
     c.solver.cascade_tolerance = cascade;
     c

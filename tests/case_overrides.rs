@@ -14,7 +14,7 @@ use std::process::Command;
 use afem::config::{CaseConfig, ConfigError};
 
 fn asset(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(name)
+    afem::source_root().join("assets").join(name)
 }
 
 fn baseline() -> CaseConfig {

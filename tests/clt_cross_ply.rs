@@ -30,7 +30,7 @@
 //! and the interface stiffness the model reports; nothing is taken from the FE solution except
 //! the quantities being checked.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use afem::components::{ElementAverage, PlyElement};
 use afem::config::{CaseConfig, GeometryConfig};
@@ -41,7 +41,7 @@ use afem::run::{run_case, RunOptions, RunOutcome};
 const EX_CLT_DESIGN: f64 = 29_870.0;
 
 fn asset(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(rel)
+    afem::source_root().join("assets").join(rel)
 }
 
 fn run(case: &CaseConfig) -> RunOutcome {

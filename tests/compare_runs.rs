@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn asset(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(name)
+    afem::source_root().join("assets").join(name)
 }
 
 fn tmp_dir(name: &str) -> PathBuf {

@@ -27,8 +27,6 @@
 //! reaction was zero; the residual's reference force now has a floor of 0.1 × the largest
 //! converged reaction).
 
-use std::path::Path;
-
 use afem::components::{CohesiveSegment, CrackInstance, CrackKind};
 use afem::config::{CaseConfig, GeometryConfig};
 use afem::pipeline::Termination;
@@ -40,7 +38,7 @@ const SN: f64 = 120.0;
 const GIC: f64 = 0.25;
 
 fn base() -> CaseConfig {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/crack_energy_strip.toml");
+    let p = afem::source_root().join("assets/verification/crack_energy_strip.toml");
     CaseConfig::load(&p).expect("case")
 }
 

@@ -22,7 +22,6 @@
 //!   before the increment of the first insertion that differs.
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use afem::components::CrackInstance;
 use afem::config::CaseConfig;
@@ -31,7 +30,7 @@ use afem::run::{run_case, RunOptions, RunOutcome};
 use afem::systems::crack::CrackLog;
 
 fn run(block_growth: bool) -> RunOutcome {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let path = afem::source_root().join("assets/dnt_baseline.toml");
     let mut case = CaseConfig::load(&path).unwrap();
     case.load.max_displacement = 0.32;
     case.load.increments = 16;

@@ -17,7 +17,6 @@
 #![allow(clippy::needless_range_loop)] // loops over the two components of parallel dof arrays
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
 
 use afem::components::*;
 use afem::config::CaseConfig;
@@ -57,7 +56,7 @@ fn inside(poly: &[[f64; 2]], p: [f64; 2], tol: f64) -> bool {
 }
 
 fn run_dnt() -> (CaseConfig, World, f64) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let path = afem::source_root().join("assets/dnt_baseline.toml");
     let mut case = CaseConfig::load(&path).expect("case");
     case.mesh.element_size = 0.4;
     case.load.max_displacement = 0.25;
@@ -587,7 +586,7 @@ increments = 150
 [output]
 rerun = false
 "#;
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/off_axis_crack_at_loaded_end.toml");
+    let p = afem::source_root().join("assets/verification/off_axis_crack_at_loaded_end.toml");
     let case = CaseConfig::from_toml_str(text, &p).expect("case");
     let mut seen = Vec::new();
     let out = run_case(&case, &RunOptions::in_memory(1), |w| {

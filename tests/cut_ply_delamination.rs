@@ -51,7 +51,7 @@
 //! discrete equilibrium path snaps back (the reduced tangent turns indefinite as the next point passes
 //! the peak traction) and DESIGN.md 5 defers path following.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use afem::cohesive::CohesivePoint;
@@ -69,7 +69,7 @@ const PLATEAU_FROM: f64 = 2.0;
 const MESHES: [usize; 3] = [400, 800, 1600];
 
 fn case_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/cut_ply_delamination.toml")
+    afem::source_root().join("assets/verification/cut_ply_delamination.toml")
 }
 
 /// Reference values from the material card (not from the solver).

@@ -30,8 +30,6 @@
 //! iteration counts and the termination. (The implementation is deterministic, so the agreement is in
 //! fact bitwise; the count of bitwise-equal quantities is printed.)
 
-use std::path::Path;
-
 use afem::components::{InterfacePoints, PlyIntegration};
 use afem::config::{CaseConfig, GeometryConfig};
 use afem::pipeline::{Increment, Termination};
@@ -44,7 +42,7 @@ const NX: usize = 200;
 const U_MAX: f64 = 0.16;
 
 fn base_case() -> CaseConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/cut_ply_delamination.toml");
+    let path = afem::source_root().join("assets/verification/cut_ply_delamination.toml");
     let mut case = CaseConfig::load(&path).expect("case loads");
     case.geometry = GeometryConfig::Strip {
         length: LENGTH,

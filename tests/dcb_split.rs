@@ -44,8 +44,6 @@
 //! change: the element ahead reaches f = 1 on average only when the stress at the tied tip is far
 //! above σ̂n).
 
-use std::path::Path;
-
 use afem::components::{CrackInstance, CrackKind, SegmentPoints};
 use afem::config::CaseConfig;
 use afem::resources::History;
@@ -63,7 +61,7 @@ fn beam_load(delta: f64) -> f64 {
 
 /// The case at element size `le` (rows: an odd count with about `2h/le` rows).
 fn case(le: f64) -> CaseConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dcb_split.toml");
+    let path = afem::source_root().join("assets/verification/dcb_split.toml");
     let mut case = CaseConfig::load(&path).unwrap();
     let GeometryLen { length, width } = geometry(&case);
     case.mesh.element_size = le;

@@ -20,7 +20,7 @@ fn out_dir(name: &str) -> PathBuf {
 }
 
 fn run(threads: usize) -> PathBuf {
-    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let case = afem::source_root().join("assets/dnt_baseline.toml");
     let dir = out_dir(&format!("threads_{threads}"));
     let out = Command::new(env!("CARGO_BIN_EXE_afem"))
         .args([

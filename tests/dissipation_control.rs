@@ -26,8 +26,6 @@
 //!   the traction-free branch at a larger U; its trapezoid work overestimates the true one, which
 //!   ran down the snap-back first. Only that last step is excluded from the balance check.)
 
-use std::path::Path;
-
 use afem::config::{CaseConfig, GeometryConfig, PathFollowing};
 use afem::pipeline::Termination;
 use afem::resources::History;
@@ -37,7 +35,7 @@ const SN: f64 = 120.0;
 const GIC: f64 = 0.25;
 
 fn strip(tau: Option<f64>) -> CaseConfig {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/crack_energy_strip.toml");
+    let p = afem::source_root().join("assets/verification/crack_energy_strip.toml");
     let mut c = CaseConfig::load(&p).unwrap();
     c.geometry = GeometryConfig::Strip {
         length: 2.0,

@@ -37,8 +37,6 @@
 //!   dissipation control, followed by a committed increment.
 //! * Every committed increment closes the energy balance, |W − U − D − R|/W ≤ 1 % (DESIGN.md 5).
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::pipeline::Termination;
 use afem::resources::History;
@@ -47,7 +45,7 @@ use afem::run::{run_case, RunOptions};
 /// Runs the short DNT with `edit` applied; checks the drop, the files and the energy balance, and
 /// returns attempts.csv.
 fn run_variant(name: &str, edit: impl Fn(&mut CaseConfig)) -> String {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
+    let p = afem::source_root().join("assets/verification/dnt_short.toml");
     let mut c = CaseConfig::load(&p).expect("case loads");
     edit(&mut c);
     let dir = std::env::temp_dir().join(format!("afem_dnt_drop_{name}_{}", std::process::id()));

@@ -48,8 +48,6 @@
 //!   never negative and never falling (a step at held U does no work, so U + D cannot rise), and
 //!   the booked rupture release positive.
 
-use std::path::Path;
-
 use afem::components::{FibreRupture, PlyElement};
 use afem::config::CaseConfig;
 use afem::pipeline::Termination;
@@ -57,7 +55,7 @@ use afem::resources::{History, MeshGeometry};
 use afem::run::{run_case, RunOptions};
 
 fn case() -> CaseConfig {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
+    let p = afem::source_root().join("assets/verification/dnt_short.toml");
     CaseConfig::load(&p).expect("case loads")
 }
 

@@ -12,8 +12,6 @@
 //! Case: the DNT baseline at le = 0.4 mm to U = 0.3 mm in 15 increments (splits, transverse
 //! cracks and delamination inserted; about 7 s per run, five runs).
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::resources::History;
 use afem::run::{run_case, run_case_with, RunOptions};
@@ -29,7 +27,7 @@ struct Probe(#[allow(dead_code)] u32);
 struct Tag;
 
 fn case() -> CaseConfig {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let p = afem::source_root().join("assets/dnt_baseline.toml");
     let mut c = CaseConfig::load(&p).expect("case loads");
     c.mesh.element_size = 0.4;
     c.load.max_displacement = 0.3;

@@ -20,7 +20,7 @@
 //! * with the drop criterion disabled (stop_load_fraction = 1e-9) the rupture is permanent: the
 //!   strip keeps carrying only the residual 1e-6 E1 up to U_max and the count stays 8.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use afem::components::{ElementAverage, FibreRupture, PlyElement};
 use afem::config::CaseConfig;
@@ -39,7 +39,7 @@ const T: f64 = 0.127;
 const N_EL: usize = 8;
 
 fn case() -> CaseConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/fibre_rupture_strip.toml");
+    let path = afem::source_root().join("assets/verification/fibre_rupture_strip.toml");
     CaseConfig::load(&PathBuf::from(path)).expect("case loads")
 }
 

@@ -19,8 +19,6 @@
 //!   averages over [0, 0.15] mm (3/4 itself, 1/4 its neighbour) and one of the refined zone over 3
 //!   elements of its fibre line.
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::run::{run_case, RunOptions};
 use afem::systems::damage::{fibre_windows, FibreWindows};
@@ -97,7 +95,7 @@ fn windows_on_a_grid_are_the_line_average_of_the_row() {
 }
 
 fn strip(len: f64) -> CaseConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/fibre_rupture_strip.toml");
+    let path = afem::source_root().join("assets/verification/fibre_rupture_strip.toml");
     let base = CaseConfig::load(&path).expect("case loads");
     let set = format!(
         "materials.{}.fibre_rupture.averaging_length={len}",
@@ -128,7 +126,7 @@ fn a_uniform_field_ruptures_in_the_same_increment_with_any_window() {
 }
 
 fn windows_of(case: &str, len: f64) -> (FibreWindows, afem::mesh::Mesh) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(case);
+    let path = afem::source_root().join("assets").join(case);
     let c = CaseConfig::load(&path)
         .unwrap()
         .with_overrides(&[format!("materials.e_glass_913.fibre_rupture.averaging_length={len}")])

@@ -40,7 +40,7 @@ mod common;
 use common::history_without_wall_time;
 
 fn case() -> CaseConfig {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
+    let p = afem::source_root().join("assets/verification/dnt_short.toml");
     CaseConfig::load(&p).expect("case loads")
 }
 

@@ -40,7 +40,7 @@ use afem::run::{run_case, RunOptions};
 
 /// Writes the failing case next to the test's scratch directory and returns its path.
 fn write_case(dir: &Path) -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = afem::source_root();
     let text =
         std::fs::read_to_string(root.join("assets/verification/cut_ply_delamination.toml")).expect("asset readable");
     let mut t: toml::Table = toml::from_str(&text).expect("asset is TOML");

@@ -9,8 +9,6 @@
 //! and ME2 of some cut element; the plastic dissipation ledger equals the sum of the point
 //! dissipations (1e-9 relative).
 
-use std::path::Path;
-
 use afem::components::{CutElement, Ply, PlyElement, PlyIntegration};
 use afem::config::CaseConfig;
 use afem::element::physical_derivatives;
@@ -19,7 +17,7 @@ use afem::run::{run_case, RunOptions};
 
 #[test]
 fn plasticity_in_cut_elements_conserves_energy() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let path = afem::source_root().join("assets/dnt_baseline.toml");
     let mut case = CaseConfig::load(&path).unwrap();
     case.mesh.element_size = 0.4;
     case.load.max_displacement = 0.25;

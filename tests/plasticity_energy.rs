@@ -15,16 +15,13 @@
 //!   constant to 1e-9, plastic energy exactly 0, and the balance holds to 1e-9 (the trapezoid rule
 //!   is exact on a linear path).
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::pipeline::Termination;
 use afem::resources::{History, Measures};
 use afem::run::{run_case, RunOptions};
 
 fn case() -> CaseConfig {
-    CaseConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/pm45_tension.toml"))
-        .expect("case loads")
+    CaseConfig::load(&afem::source_root().join("assets/verification/pm45_tension.toml")).expect("case loads")
 }
 
 fn run(case: &CaseConfig) -> (Vec<Measures>, Termination, f64) {

@@ -51,7 +51,7 @@ fn gamma_ro(tau: f64) -> f64 {
 }
 
 fn case_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/pm45_tension.toml")
+    afem::source_root().join("assets/verification/pm45_tension.toml")
 }
 
 /// Centre-element state of one ply at one increment.

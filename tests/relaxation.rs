@@ -28,8 +28,6 @@
 //!   rise, second law), and the balance |W − U − D − R|/W stays at its value before the drop
 //!   (1e-9).
 
-use std::path::Path;
-
 use afem::config::{CaseConfig, GeometryConfig};
 use afem::pipeline::Termination;
 use afem::resources::History;
@@ -40,7 +38,7 @@ const GIC: f64 = 0.25;
 
 #[test]
 fn unstable_crack_relaxes_to_a_load_drop_at_fixed_displacement() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/crack_energy_strip.toml");
+    let p = afem::source_root().join("assets/verification/crack_energy_strip.toml");
     let mut c = CaseConfig::load(&p).unwrap();
     let (len, width) = (2.0, 0.5);
     c.geometry = GeometryConfig::Strip { length: len, width };

@@ -35,8 +35,7 @@ struct Logged {
 fn recording_has_the_documented_entities_and_timeline() {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("rerun_recording");
     let _ = std::fs::remove_dir_all(&dir);
-    let mut case =
-        CaseConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cross_ply_strip.toml")).unwrap();
+    let mut case = CaseConfig::load(&afem::source_root().join("assets/cross_ply_strip.toml")).unwrap();
     case.mesh.element_size = 0.25;
     case.load.increments = 2;
     case.output.rerun = true;
@@ -164,7 +163,7 @@ fn recording_has_the_documented_entities_and_timeline() {
 
 #[test]
 fn the_named_viewer_release_is_the_pinned_crate_version() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = afem::source_root();
     let read = |f: &str| std::fs::read_to_string(root.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
     let v = afem::RERUN_SDK_VERSION;
     assert!(

@@ -21,7 +21,7 @@
 //! `free_off_axis_strip_rotated_by_90_degrees` (library defect, see the report).
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use afem::components::{ElementAverage, PlyElement};
 use afem::config::{CaseConfig, GeometryConfig, LoadAxis};
@@ -31,7 +31,7 @@ use afem::run::{run_case, RunOptions, RunOutcome};
 const TOL: f64 = 1e-6;
 
 fn asset(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(rel)
+    afem::source_root().join("assets").join(rel)
 }
 
 fn run(case: &CaseConfig) -> RunOutcome {

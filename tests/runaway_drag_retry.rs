@@ -28,8 +28,6 @@
 //! * every committed increment closes the energy balance |W − U − D − R|/W ≤ 1 %, the drag's
 //!   energy booked with the viscous energy, which is positive at the end.
 
-use std::path::Path;
-
 use std::sync::atomic::Ordering;
 
 use afem::config::CaseConfig;
@@ -39,7 +37,7 @@ use afem::run::{run_case, RunOptions};
 
 #[test]
 fn the_fine_dnt_step_that_ran_away_converges_with_the_drag_retry() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_fine.toml");
+    let p = afem::source_root().join("assets/dnt_fine.toml");
     let c = CaseConfig::load(&p).expect("case loads");
     // U_max stays that of the case (it sets the pseudo-time Δt = ΔU/U_max of the viscous term):
     // the run is stopped after its 12th increment, as by Ctrl-C.

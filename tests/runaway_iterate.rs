@@ -12,15 +12,13 @@
 //! (to 1e-12 relative: the strip's displacements are U x/L along x, and the Poisson contraction is
 //! smaller).
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::resources::Dofs;
 use afem::run::{run_case, RunOptions};
 use afem::systems::solve::runaway_displacement;
 
 fn case(name: &str) -> CaseConfig {
-    CaseConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(name)).expect("case loads")
+    CaseConfig::load(&afem::source_root().join(name)).expect("case loads")
 }
 
 /// Flags for an iterate with every dof at `inside`·limit and one at `outside`·limit.

@@ -33,7 +33,7 @@
 //!   ΔU_min under displacement control, U_r − U_end ≤ 1 % of U_r under dissipation control, with
 //!   no rupture committed.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use afem::components::{ElementAverage, FibreRupture};
 use afem::config::{CaseConfig, PathFollowing};
@@ -42,7 +42,7 @@ use afem::resources::{Equilibrium, History, Measures};
 use afem::run::{run_case, RunOptions};
 
 fn case() -> CaseConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/notched_rupture.toml");
+    let path = afem::source_root().join("assets/verification/notched_rupture.toml");
     CaseConfig::load(&PathBuf::from(path)).expect("case loads")
 }
 

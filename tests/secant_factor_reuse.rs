@@ -23,15 +23,13 @@
 //! not accounted for at the end is printed, not asserted (the DCB's known miss, see
 //! `tests/dcb_split.rs`).
 
-use std::path::Path;
-
 use afem::components::CutElement;
 use afem::config::CaseConfig;
 use afem::resources::History;
 use afem::run::{run_case, RunOptions, RunOutcome};
 
 fn case(reuse: usize) -> CaseConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dcb_split.toml");
+    let path = afem::source_root().join("assets/verification/dcb_split.toml");
     let mut case = CaseConfig::load(&path).unwrap();
     case.mesh.element_size = 0.1;
     case.mesh.nx = Some(120);

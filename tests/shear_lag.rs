@@ -30,8 +30,6 @@
 //!   few times that. (The largest Gauss-point traction is ≈ 2.6 % below λ N_a∞ simply because
 //!   the nearest point sits at s = 0.211 le; it is compared with τ(s) there, not with τ(0).)
 
-use std::path::Path;
-
 use afem::components::{ElementAverage, InterfaceElement, InterfacePoints, PlyElement};
 use afem::config::{CaseConfig, GeometryConfig};
 use afem::element::shape;
@@ -55,7 +53,7 @@ fn q11_1d(case: &CaseConfig, i: usize) -> f64 {
 
 #[test]
 fn cut_ply_shear_lag() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/shear_lag.toml");
+    let path = afem::source_root().join("assets/verification/shear_lag.toml");
     let case = CaseConfig::load(&path).unwrap();
     let (len, width) = match case.geometry {
         GeometryConfig::Strip { length, width } => (length, width),

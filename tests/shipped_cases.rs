@@ -9,8 +9,6 @@
 //! most frequent quad edge length of the mesh, to 1 nm; the notch flank's cut elements have shorter
 //! edges).
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::resources::MeshGeometry;
 
@@ -21,8 +19,7 @@ const CASES: [(&str, f64); 3] = [
 ];
 
 fn load(path: &str) -> CaseConfig {
-    CaseConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(path))
-        .unwrap_or_else(|e| panic!("{path} does not load: {e}"))
+    CaseConfig::load(&afem::source_root().join(path)).unwrap_or_else(|e| panic!("{path} does not load: {e}"))
 }
 
 #[test]

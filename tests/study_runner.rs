@@ -15,7 +15,7 @@ mod common;
 use common::history_without_wall_time;
 
 fn asset(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(name)
+    afem::source_root().join("assets").join(name)
 }
 
 fn tmp_dir(name: &str) -> PathBuf {

@@ -15,8 +15,6 @@
 //! 1.05 times its committed displacements, so that every point loads further along its curve
 //! (the return map is smooth there: no point is at the kink between loading and unloading).
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::pipeline::{NewtonIteration, TangentAssembly};
 use afem::resources::{Dofs, GlobalSystem, TangentState};
@@ -55,7 +53,7 @@ fn norm(v: &[f64]) -> f64 {
 
 #[test]
 fn assembled_tangent_is_the_derivative_of_the_assembled_residual() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/pm45_tension.toml");
+    let path = afem::source_root().join("assets/verification/pm45_tension.toml");
     let mut case = CaseConfig::load(&path).expect("case loads");
     case.load.max_displacement = 0.15;
     case.load.increments = 10;

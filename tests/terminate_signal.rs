@@ -62,7 +62,7 @@ fn terminate_after_rows(child: &mut std::process::Child, dir: &Path, n: usize) {
 
 #[test]
 fn sigterm_stops_at_the_last_increment_and_the_run_resumes() {
-    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
+    let case = afem::source_root().join("assets/verification/dnt_short.toml");
     let out = scratch();
     let mut child = afem()
         .arg("run")
@@ -127,7 +127,7 @@ fn sigterm_to_a_study_stops_its_running_variant() {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("terminate_signal_study");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
-    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/dnt_short.toml");
+    let case = afem::source_root().join("assets/verification/dnt_short.toml");
     let study = dir.join("study.toml");
     std::fs::write(
         &study,

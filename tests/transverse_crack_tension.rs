@@ -44,7 +44,6 @@
 //! crack instances (one from each free edge) that the blocking rule keeps from joining.
 
 use std::collections::BTreeMap;
-use std::path::Path;
 use std::sync::OnceLock;
 
 use afem::components::{
@@ -60,7 +59,7 @@ const SN: f64 = 120.0;
 const CLT_RATIO: f64 = 0.507;
 
 fn toml_case() -> CaseConfig {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/verification/transverse_crack_tension.toml");
+    let p = afem::source_root().join("assets/verification/transverse_crack_tension.toml");
     CaseConfig::load(&p).expect("case")
 }
 

@@ -17,15 +17,13 @@
 //! * a missing or short history gives an error naming the file, never a panic;
 //! * the targets compiled into the binary give the same table as the repository's file.
 
-use std::path::Path;
-
 use afem::config::CaseConfig;
 use afem::run::{run_case, RunOptions};
 use afem::validate::{default_targets, markdown, validate_dir, validate_dir_builtin, HistoryTable, ValidateError};
 
 #[test]
 fn report_of_a_stopped_run() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dnt_baseline.toml");
+    let path = afem::source_root().join("assets/dnt_baseline.toml");
     let mut case = CaseConfig::load(&path).unwrap();
     case.mesh.element_size = 0.4;
     case.load.max_displacement = 0.2;
