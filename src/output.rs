@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::resources::Measures;
 
 /// The columns of `history.csv`, in order.
-pub const HISTORY_COLUMNS: [&str; 30] = [
+pub const HISTORY_COLUMNS: [&str; 34] = [
     "increment",
     "applied_displacement_mm",
     "gauge_displacement_mm",
@@ -39,11 +39,15 @@ pub const HISTORY_COLUMNS: [&str; 30] = [
     "open_transverse_cracks",
     "open_transverse_crack_density_per_mm",
     "dynamic_release_mj",
+    "split_tip_shear_stress_mpa",
+    "split_tip_shear_strain",
+    "split_tip_plastic_shear_strain",
+    "split_tip_initiation_index",
 ];
 
 /// Formats one history row (floats in shortest round-trip form, so rows are bit-exact).
 pub fn history_row(m: &Measures, rounds: usize) -> String {
-    let v: [String; 30] = [
+    let v: [String; 34] = [
         m.increment.to_string(),
         format!("{:e}", m.applied_displacement_mm),
         format!("{:e}", m.gauge_displacement_mm),
@@ -74,6 +78,10 @@ pub fn history_row(m: &Measures, rounds: usize) -> String {
         m.open_transverse_cracks.to_string(),
         format!("{:e}", m.open_transverse_crack_density_per_mm),
         format!("{:e}", m.dynamic_release_mj),
+        format!("{:e}", m.split_tip_shear_stress_mpa),
+        format!("{:e}", m.split_tip_shear_strain),
+        format!("{:e}", m.split_tip_plastic_shear_strain),
+        format!("{:e}", m.split_tip_initiation_index),
     ];
     v.join(",")
 }
@@ -134,6 +142,28 @@ impl<K: LineFile> LineSink<K> {
             return Err(std::io::Error::other(format!(
                 "{have} bytes, shorter than the {len} it had at the checkpoint"
             )));
+        }
+        // Rows are appended under the header the file has: it must be this build's (a run
+        // started by a build with other columns cannot be continued by this one).
+        if let Some(h) = K::header() {
+            use std::io::BufRead;
+            let mut first = String::new();
+            std::io::BufReader::new(&file).read_line(&mut first)?;
+            let first = first.trim_end_matches(['\n', '\r']);
+            if first != h {
+                let new: Vec<&str> = h.split(',').filter(|c| !first.split(',').any(|f| f == *c)).collect();
+                return Err(std::io::Error::other(format!(
+                    "its header has {} columns where this afem writes {}{}: the run was started by \
+                     another afem build; resume it with that build",
+                    first.split(',').count(),
+                    h.split(',').count(),
+                    if new.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (new: {})", new.join(", "))
+                    }
+                )));
+            }
         }
         file.set_len(len)?;
         use std::io::Seek;
@@ -252,3 +282,39 @@ impl LineFile for RuptureFile {
 
 /// The rupture sink (see [`RuptureFile`]).
 pub type RuptureSink = LineSink<RuptureFile>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Reference: `afem resume` appends rows under the header the file has, so a history written
+    /// with other columns (an earlier build's) is refused with a message naming the columns this
+    /// build adds, and one with this build's header is reopened and cut back to the given length.
+    #[test]
+    fn reopen_refuses_a_history_of_other_columns() {
+        let dir = std::env::temp_dir().join(format!("afem_reopen_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(HistoryFile::NAME);
+        let old = HISTORY_COLUMNS[..30].join(",");
+        std::fs::write(&path, format!("{old}\n1,2\n")).unwrap();
+        let err = LineSink::<HistoryFile>::reopen(&dir, old.len() as u64 + 1)
+            .err()
+            .expect("an earlier build's history is refused")
+            .to_string();
+        assert!(
+            err.contains("30 columns") && err.contains("split_tip_initiation_index"),
+            "{err}"
+        );
+        let head = HISTORY_COLUMNS.join(",");
+        std::fs::write(&path, format!("{head}\nrow one\nrow two\n")).unwrap();
+        let keep = head.len() as u64 + 1 + "row one\n".len() as u64;
+        let mut sink = LineSink::<HistoryFile>::reopen(&dir, keep).expect("this build's history reopens");
+        sink.write_line("row three");
+        drop(sink);
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            format!("{head}\nrow one\nrow three\n")
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

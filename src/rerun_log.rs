@@ -654,6 +654,9 @@ pub fn log_increment(world: &mut World) {
         ("transverse_cracks", m.transverse_cracks as f64),
         ("transverse_crack_density_per_mm", m.transverse_crack_density_per_mm),
         ("crack_energy_mj", m.crack_energy_mj),
+        ("split_tip_shear_stress_mpa", m.split_tip_shear_stress_mpa),
+        ("split_tip_plastic_shear_strain", m.split_tip_plastic_shear_strain),
+        ("split_tip_initiation_index", m.split_tip_initiation_index),
     ];
     for (name, v) in scalars {
         let _ = sink.rec.log(format!("curves/{name}"), &rerun::Scalars::single(v));

@@ -323,6 +323,21 @@ pub struct Measures {
     pub open_transverse_cracks: usize,
     /// Open transverse cracks per mm of split length (same band as the density).
     pub open_transverse_crack_density_per_mm: f64,
+    /// |τ12| (MPa), element average in the ply frame, of the uncut element across the split's
+    /// growing tip (the next element the split enters; 0 without a split). With the three fields
+    /// after it, the state that holds the split back: what the growth check sees there. Not kept
+    /// in restart files (recomputed every increment; written to `history.csv`).
+    #[serde(skip)]
+    pub split_tip_shear_stress_mpa: f64,
+    /// |γ12| (-), element average, of that element.
+    #[serde(skip)]
+    pub split_tip_shear_strain: f64,
+    /// Plastic shear strain magnitude (-), element average, of that element (Ramberg–Osgood).
+    #[serde(skip)]
+    pub split_tip_plastic_shear_strain: f64,
+    /// Initiation index f (DESIGN 3.2) of that element: the split enters it at f ≥ 1.
+    #[serde(skip)]
+    pub split_tip_initiation_index: f64,
     /// Fully failed interface area, D ≥ 1 (mm²).
     pub delaminated_area_mm2: f64,
     /// Delamination wedge angle (degrees).

@@ -124,6 +124,11 @@ impl HistoryTable {
         Ok(Self { columns, rows })
     }
 
+    /// A column if the file has it (columns added in later builds are absent from older runs).
+    pub fn opt_col(&self, name: &str) -> Option<&[f64]> {
+        self.columns.get(name).map(|v| v.as_slice())
+    }
+
     /// A column, or an error naming it.
     pub fn col(&self, name: &str, path: &Path) -> Result<&[f64], ValidateError> {
         self.columns
@@ -554,9 +559,47 @@ fn miss_analysis(
                     ),
                     _ => String::new(),
                 };
+                // The element the split enters next (`split_tip_*`, absent from runs of builds
+                // before these columns): at the first split element and before the crossing.
+                let tip = match (
+                    h.opt_col("split_tip_shear_stress_mpa"),
+                    h.opt_col("split_tip_shear_strain"),
+                    h.opt_col("split_tip_plastic_shear_strain"),
+                    h.opt_col("split_tip_initiation_index"),
+                ) {
+                    (Some(tau), Some(g), Some(gp), Some(f)) => {
+                        let state = |i: usize| {
+                            format!(
+                                "|τ12| = {:.1} MPa, γ12 = {:.4} ({:.0} % of it plastic), f = {:.3}",
+                                tau[i],
+                                g[i],
+                                if g[i] > 0.0 { 100.0 * gp[i] / g[i] } else { 0.0 },
+                                f[i]
+                            )
+                        };
+                        let first_i = split.iter().position(|&l| l > 0.0);
+                        let before = past.and_then(|i| i.checked_sub(1)).filter(|&i| Some(i) != first_i);
+                        let mut t = String::new();
+                        if let Some(i) = first_i {
+                            t += &format!(
+                                " Ahead of the split tip, in the 0° element the split enters next (at f ≥ 1): \
+                                 at increment {} ({:.1} MPa, the first split element) {}",
+                                i + 1,
+                                stress[i],
+                                state(i)
+                            );
+                            if let Some(j) = before {
+                                t += &format!("; at increment {} ({:.1} MPa) {}", j + 1, stress[j], state(j));
+                            }
+                            t += ".";
+                        }
+                        t
+                    }
+                    _ => String::new(),
+                };
                 format!(
                     "The first split element came at {first:.1} MPa ({:.2} of the strength). The split \
-                     reached 0.2 mm at {}, 0.5 mm at {}, 1 mm at {}, 2 mm at {} and 5 mm at {}.{bracket}",
+                     reached 0.2 mm at {}, 0.5 mm at {}, 1 mm at {}, 2 mm at {} and 5 mm at {}.{bracket}{tip}",
                     first / peak,
                     fmt_stress(stress_where(stress, split, 0.2 - 1e-9)),
                     fmt_stress(stress_where(stress, split, 0.5 + 1e-9)),
@@ -1080,6 +1123,37 @@ mod tests {
         assert!(
             wedge.contains("2.3° for the failed area, 5.7° with the process zone"),
             "{wedge}"
+        );
+    }
+
+    /// The split-initiation miss quotes the element the split enters next (`split_tip_*`) at the
+    /// first split element and at the last increment before the 0.5 mm crossing, with the plastic
+    /// share γp/γ12 (0.02/0.04 = 50 %); a history without those columns (an earlier build's run)
+    /// gets the rest of the text without them.
+    #[test]
+    fn the_split_miss_quotes_the_split_tip_state() {
+        let mut cols = vec![
+            ("nominal_stress_mpa", [100.0, 200.0, 250.0]),
+            ("split_length_mm", [0.3, 0.45, 0.7]),
+        ];
+        let s = serde_json::json!({ "first_split_element_stress_mpa": 100.0 });
+        let without = misses(&[failed("split initiation (split > 0.5 mm)")], &table(&cols), &s);
+        assert!(!without[0].1.contains("Ahead of the split tip"), "{}", without[0].1);
+        cols.extend([
+            ("split_tip_shear_stress_mpa", [60.0, 70.0, 72.0]),
+            ("split_tip_shear_strain", [0.02, 0.04, 0.05]),
+            ("split_tip_plastic_shear_strain", [0.006, 0.02, 0.03]),
+            ("split_tip_initiation_index", [0.8, 0.99, 0.97]),
+        ]);
+        let with = misses(&[failed("split initiation (split > 0.5 mm)")], &table(&cols), &s);
+        let t = &with[0].1;
+        assert!(
+            t.contains("at increment 1 (100.0 MPa, the first split element) |τ12| = 60.0 MPa, γ12 = 0.0200 (30 % of it plastic), f = 0.800"),
+            "{t}"
+        );
+        assert!(
+            t.contains("at increment 2 (200.0 MPa) |τ12| = 70.0 MPa, γ12 = 0.0400 (50 % of it plastic), f = 0.990."),
+            "{t}"
         );
     }
 

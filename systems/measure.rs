@@ -188,6 +188,49 @@ pub struct CrackMeasures {
     pub cracks: usize,
     /// Cut elements.
     pub cut_elements: usize,
+    /// The element across the split's growing tip, if the split has one inside the mesh.
+    pub split_tip: Option<SplitTipState>,
+}
+
+/// The state of the uncut ply element across the split's growing tip (the one the split enters
+/// next): element averages in the ply frame and its initiation index.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SplitTipState {
+    /// Quad of the element.
+    pub quad: usize,
+    /// |τ12| (MPa).
+    pub shear_stress_mpa: f64,
+    /// |γ12| (-).
+    pub shear_strain: f64,
+    /// Plastic shear strain magnitude (-).
+    pub plastic_shear_strain: f64,
+    /// Initiation index f (DESIGN 3.2).
+    pub initiation_index: f64,
+}
+
+/// The [`SplitTipState`] of the crack `crack`: its tip farther along x (the split grows away
+/// from the notch plane), and the element of the same ply across that tip's edge.
+fn split_tip_state(world: &mut World, crack: &CrackInstance) -> Option<SplitTipState> {
+    let tip = if crack.tips[1].point[0] > crack.tips[0].point[0] {
+        crack.tips[1]
+    } else {
+        crack.tips[0]
+    };
+    let quad = tip.neighbour?;
+    let mut q = world.query::<(
+        &PlyElement,
+        &crate::components::ElementAverage,
+        &crate::components::InitiationIndex,
+    )>();
+    q.iter(world)
+        .find(|(el, ..)| el.ply_index == crack.ply_index && el.quad == quad)
+        .map(|(_, avg, f)| SplitTipState {
+            quad,
+            shear_stress_mpa: avg.stress_local[2].abs(),
+            shear_strain: avg.strain_local[2].abs(),
+            plastic_shear_strain: avg.plastic_shear,
+            initiation_index: f.0,
+        })
 }
 
 /// Computes the crack measures from the crack instances, segments and interface damage.
@@ -223,6 +266,9 @@ pub fn crack_measures(world: &mut World) -> CrackMeasures {
             .map(|(e, _)| *e)
     });
     if let Some(se) = split {
+        if let Some((_, ci)) = cracks.iter().find(|(e, _)| *e == se) {
+            m.split_tip = split_tip_state(world, ci);
+        }
         for (s, sp) in segs.iter().filter(|(s, _)| s.crack == se) {
             m.split_length = m.split_length.max(s.a[0].max(s.b[0]));
             if let Some(Some(law)) = laws.0.get(s.ply_index) {
@@ -350,6 +396,11 @@ pub fn measure_cracks(world: &mut World) {
     m.open_transverse_cracks = cm.open_transverse;
     m.open_transverse_crack_density_per_mm = cm.open_density;
     m.delamination_angle_deg = cm.wedge_angle;
+    let tip = cm.split_tip.unwrap_or_default();
+    m.split_tip_shear_stress_mpa = tip.shear_stress_mpa;
+    m.split_tip_shear_strain = tip.shear_strain;
+    m.split_tip_plastic_shear_strain = tip.plastic_shear_strain;
+    m.split_tip_initiation_index = tip.initiation_index;
     m.cracks = cm.cracks;
     m.cut_elements = cm.cut_elements;
     m.crack_energy_mj = crack_energy;

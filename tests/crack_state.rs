@@ -10,6 +10,12 @@
 //! points on edges / crack continuity 1e-9 mm, parent points inside [−1, 1]² with 1e-9, quadrature
 //! weights 1e-10 relative, split length 1e-12 mm; energy balance ≤ 1 % on every increment.
 //!
+//! `split_tip_state_is_the_element_the_split_enters_next` (same run): the `split_tip_*` measures
+//! are those of the uncut 0° element across the split's far tip, on the split's line; after the
+//! damage loop of DESIGN 3.3 it does not qualify (f < 1); its averages satisfy the additive
+//! split of Ramberg–Osgood (DESIGN 3.4), |γ12| = |τ12|/G12 + γp, to 1e-9 relative (every point
+//! of the element shears one way); and the history row holds the same numbers, bit for bit.
+//!
 //! Also: `ghosts_inherit_dirichlet_only_on_cut_boundary_edges` (same run; regression for a bug this
 //! file found, fixed in 7397f53) and `reaction_includes_ghosts_on_the_loaded_end` (a 45° strip
 //! whose crack crosses the loaded end: the reaction must include the ghosts' share, a bug found
@@ -67,6 +73,89 @@ fn run_dnt() -> (CaseConfig, World, f64) {
     let secs = t0.elapsed().as_secs_f64();
     assert!(out.termination.is_success(), "{:?}", out.termination);
     (case, out.world, secs)
+}
+
+#[test]
+fn split_tip_state_is_the_element_the_split_enters_next() {
+    let (case, mut w, _) = run_dnt();
+    let cm = crack_measures(&mut w);
+    let tip = cm.split_tip.expect("the run has a split with a tip inside the mesh");
+    let mesh = w.resource::<MeshGeometry>().clone();
+    let ytip = mesh.mesh.nodes[mesh.mesh.sets.notch_tip.expect("DNT notch tip")][1];
+    // The element: in the 0° ply, uncut, ahead of the split's end and on its line.
+    let mut q = w.query::<(&PlyElement, Option<&CutElement>, &ElementAverage, &InitiationIndex)>();
+    let zero = case.plies.iter().position(|p| p.angle_deg == 0.0).expect("0° ply");
+    let (el, cut, avg, f) = q
+        .iter(&w)
+        .find(|(el, ..)| el.ply_index == zero && el.quad == tip.quad)
+        .map(|(el, c, a, f)| (el.clone(), c.is_some(), *a, *f))
+        .expect("the split-tip element is a 0° ply element");
+    assert!(!cut, "the split-tip element is uncut");
+    // Across the split's far tip: the tip's exit point (at x = the split length) lies on an
+    // edge of the element.
+    let notch = mesh.mesh.sets.notch_tip.expect("DNT notch tip");
+    let mut cq = w.query::<&CrackInstance>();
+    let split = cq
+        .iter(&w)
+        .find(|c| c.kind == CrackKind::Splitting && c.quads.iter().any(|&k| mesh.mesh.quads[k].contains(&notch)))
+        .expect("the split from the notch tip")
+        .clone();
+    let far = split
+        .tips
+        .iter()
+        .max_by(|a, b| a.point[0].total_cmp(&b.point[0]))
+        .expect("two tips");
+    assert_eq!(far.neighbour, Some(tip.quad), "the element across the far tip");
+    assert!(
+        (far.point[0] - cm.split_length).abs() < 1e-12,
+        "the far tip ends the split"
+    );
+    let xy = el.nodes.map(|n| mesh.mesh.nodes[n]);
+    let on_edge = (0..4).any(|k| dist_to_segment(far.point, xy[k], xy[(k + 1) % 4]) < 1e-9);
+    assert!(
+        on_edge,
+        "the tip's exit point {:?} is on the element's boundary",
+        far.point
+    );
+    let near = split.tips.iter().find(|t| t.point != far.point).expect("the other tip");
+    assert!(
+        (far.point[1] - near.point[1]).abs() < 1e-9 && (far.point[1] - ytip).abs() < case.mesh.element_size,
+        "along the fibres from the notch tip: tips at y = {} and {} (notch tip y = {ytip})",
+        near.point[1],
+        far.point[1]
+    );
+    // DESIGN 3.3: the damage loop ends when nothing qualifies.
+    assert!(f.0 < 1.0 && f.0 > 0.5, "f = {} ahead of a growing split", f.0);
+    // DESIGN 3.4, averaged over the element: γ = τ/G12 + γp.
+    let g12 = case.materials.values().next().expect("one material").g12;
+    let (tau, gamma, gp) = (avg.stress_local[2].abs(), avg.strain_local[2].abs(), avg.plastic_shear);
+    assert!(gp > 0.0, "the element ahead of the split yields in shear");
+    assert!(
+        ((tau / g12 + gp) - gamma).abs() <= 1e-9 * gamma,
+        "|γ12| {gamma} against |τ12|/G12 + γp = {}",
+        tau / g12 + gp
+    );
+    assert_eq!(
+        (
+            tip.shear_stress_mpa,
+            tip.shear_strain,
+            tip.plastic_shear_strain,
+            tip.initiation_index
+        ),
+        (tau, gamma, gp, f.0)
+    );
+    let last = w.resource::<History>().rows.last().expect("a row").clone();
+    assert_eq!(
+        [
+            last.split_tip_shear_stress_mpa,
+            last.split_tip_shear_strain,
+            last.split_tip_plastic_shear_strain,
+            last.split_tip_initiation_index
+        ]
+        .map(f64::to_bits),
+        [tau, gamma, gp, f.0].map(f64::to_bits),
+        "the history row is the measure of the final state"
+    );
 }
 
 #[test]
