@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::resources::Measures;
 
 /// The columns of `history.csv`, in order.
-pub const HISTORY_COLUMNS: [&str; 34] = [
+pub const HISTORY_COLUMNS: [&str; 35] = [
     "increment",
     "applied_displacement_mm",
     "gauge_displacement_mm",
@@ -40,6 +40,7 @@ pub const HISTORY_COLUMNS: [&str; 34] = [
     "open_transverse_crack_density_per_mm",
     "dynamic_release_mj",
     "split_tip_shear_stress_mpa",
+    "split_tip_shear_stress_at_tip_mpa",
     "split_tip_shear_strain",
     "split_tip_plastic_shear_strain",
     "split_tip_initiation_index",
@@ -47,7 +48,7 @@ pub const HISTORY_COLUMNS: [&str; 34] = [
 
 /// Formats one history row (floats in shortest round-trip form, so rows are bit-exact).
 pub fn history_row(m: &Measures, rounds: usize) -> String {
-    let v: [String; 34] = [
+    let v: [String; 35] = [
         m.increment.to_string(),
         format!("{:e}", m.applied_displacement_mm),
         format!("{:e}", m.gauge_displacement_mm),
@@ -79,6 +80,7 @@ pub fn history_row(m: &Measures, rounds: usize) -> String {
         format!("{:e}", m.open_transverse_crack_density_per_mm),
         format!("{:e}", m.dynamic_release_mj),
         format!("{:e}", m.split_tip_shear_stress_mpa),
+        format!("{:e}", m.split_tip_shear_stress_at_tip_mpa),
         format!("{:e}", m.split_tip_shear_strain),
         format!("{:e}", m.split_tip_plastic_shear_strain),
         format!("{:e}", m.split_tip_initiation_index),

@@ -329,6 +329,11 @@ pub struct Measures {
     /// in restart files (recomputed every increment; written to `history.csv`).
     #[serde(skip)]
     pub split_tip_shear_stress_mpa: f64,
+    /// |τ12| (MPa) of that element extrapolated from its Gauss points to the split's tip point
+    /// (what the growth check reads besides the average, `cracking.growth_stress = "tip"`; 0 when
+    /// it is not computed).
+    #[serde(skip)]
+    pub split_tip_shear_stress_at_tip_mpa: f64,
     /// |γ12| (-), element average, of that element.
     #[serde(skip)]
     pub split_tip_shear_strain: f64,

@@ -563,15 +563,18 @@ fn miss_analysis(
                 // before these columns): at the first split element and before the crossing.
                 let tip = match (
                     h.opt_col("split_tip_shear_stress_mpa"),
+                    h.opt_col("split_tip_shear_stress_at_tip_mpa"),
                     h.opt_col("split_tip_shear_strain"),
                     h.opt_col("split_tip_plastic_shear_strain"),
                     h.opt_col("split_tip_initiation_index"),
                 ) {
-                    (Some(tau), Some(g), Some(gp), Some(f)) => {
+                    (Some(tau), Some(tau_tip), Some(g), Some(gp), Some(f)) => {
                         let state = |i: usize| {
                             format!(
-                                "|τ12| = {:.1} MPa, γ12 = {:.4} ({:.0} % of it plastic), f = {:.3}",
+                                "|τ12| = {:.1} MPa on average and {:.1} MPa at the tip point, γ12 = {:.4} \
+                                 ({:.0} % of it plastic), f = {:.3}",
                                 tau[i],
+                                tau_tip[i],
                                 g[i],
                                 if g[i] > 0.0 { 100.0 * gp[i] / g[i] } else { 0.0 },
                                 f[i]
@@ -1141,6 +1144,7 @@ mod tests {
         assert!(!without[0].1.contains("Ahead of the split tip"), "{}", without[0].1);
         cols.extend([
             ("split_tip_shear_stress_mpa", [60.0, 70.0, 72.0]),
+            ("split_tip_shear_stress_at_tip_mpa", [70.0, 79.0, 80.0]),
             ("split_tip_shear_strain", [0.02, 0.04, 0.05]),
             ("split_tip_plastic_shear_strain", [0.006, 0.02, 0.03]),
             ("split_tip_initiation_index", [0.8, 0.99, 0.97]),
@@ -1148,11 +1152,11 @@ mod tests {
         let with = misses(&[failed("split initiation (split > 0.5 mm)")], &table(&cols), &s);
         let t = &with[0].1;
         assert!(
-            t.contains("at increment 1 (100.0 MPa, the first split element) |τ12| = 60.0 MPa, γ12 = 0.0200 (30 % of it plastic), f = 0.800"),
+            t.contains("at increment 1 (100.0 MPa, the first split element) |τ12| = 60.0 MPa on average and 70.0 MPa at the tip point, γ12 = 0.0200 (30 % of it plastic), f = 0.800"),
             "{t}"
         );
         assert!(
-            t.contains("at increment 2 (200.0 MPa) |τ12| = 70.0 MPa, γ12 = 0.0400 (50 % of it plastic), f = 0.990."),
+            t.contains("at increment 2 (200.0 MPa) |τ12| = 70.0 MPa on average and 79.0 MPa at the tip point, γ12 = 0.0400 (50 % of it plastic), f = 0.990."),
             "{t}"
         );
     }

@@ -198,8 +198,10 @@ pub struct CrackMeasures {
 pub struct SplitTipState {
     /// Quad of the element.
     pub quad: usize,
-    /// |τ12| (MPa).
+    /// |τ12| (MPa), element average.
     pub shear_stress_mpa: f64,
+    /// |τ12| (MPa) extrapolated to the tip point (0 when not computed).
+    pub shear_stress_at_tip_mpa: f64,
     /// |γ12| (-).
     pub shear_strain: f64,
     /// Plastic shear strain magnitude (-).
@@ -227,6 +229,7 @@ fn split_tip_state(world: &mut World, crack: &CrackInstance) -> Option<SplitTipS
         .map(|(_, avg, f)| SplitTipState {
             quad,
             shear_stress_mpa: avg.stress_local[2].abs(),
+            shear_stress_at_tip_mpa: avg.tip_stress_local.map_or(0.0, |t| t[2].abs()),
             shear_strain: avg.strain_local[2].abs(),
             plastic_shear_strain: avg.plastic_shear,
             initiation_index: f.0,
@@ -398,6 +401,7 @@ pub fn measure_cracks(world: &mut World) {
     m.delamination_angle_deg = cm.wedge_angle;
     let tip = cm.split_tip.unwrap_or_default();
     m.split_tip_shear_stress_mpa = tip.shear_stress_mpa;
+    m.split_tip_shear_stress_at_tip_mpa = tip.shear_stress_at_tip_mpa;
     m.split_tip_shear_strain = tip.shear_strain;
     m.split_tip_plastic_shear_strain = tip.plastic_shear_strain;
     m.split_tip_initiation_index = tip.initiation_index;

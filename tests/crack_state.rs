@@ -14,7 +14,8 @@
 //! are those of the uncut 0° element across the split's far tip, on the split's line; after the
 //! damage loop of DESIGN 3.3 it does not qualify (f < 1); its averages satisfy the additive
 //! split of Ramberg–Osgood (DESIGN 3.4), |γ12| = |τ12|/G12 + γp, to 1e-9 relative (every point
-//! of the element shears one way); and the history row holds the same numbers, bit for bit.
+//! of the element shears one way); the at-tip stress is the growth check's extrapolated one; and
+//! the history row holds the same numbers, bit for bit.
 //!
 //! Also: `ghosts_inherit_dirichlet_only_on_cut_boundary_edges` (same run; regression for a bug this
 //! file found, fixed in 7397f53) and `reaction_includes_ghosts_on_the_loaded_end` (a 45° strip
@@ -144,16 +145,24 @@ fn split_tip_state_is_the_element_the_split_enters_next() {
         ),
         (tau, gamma, gp, f.0)
     );
+    // The growth check's other stress (`growth_stress = "tip"`, the case's default): the one
+    // extrapolated to the tip point, which the element across a crack tip has.
+    let at_tip = avg
+        .tip_stress_local
+        .expect("the element across a tip has the tip stress")[2]
+        .abs();
+    assert_eq!(tip.shear_stress_at_tip_mpa, at_tip);
     let last = w.resource::<History>().rows.last().expect("a row").clone();
     assert_eq!(
         [
             last.split_tip_shear_stress_mpa,
+            last.split_tip_shear_stress_at_tip_mpa,
             last.split_tip_shear_strain,
             last.split_tip_plastic_shear_strain,
             last.split_tip_initiation_index
         ]
         .map(f64::to_bits),
-        [tau, gamma, gp, f.0].map(f64::to_bits),
+        [tau, at_tip, gamma, gp, f.0].map(f64::to_bits),
         "the history row is the measure of the final state"
     );
 }
