@@ -207,7 +207,7 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
         )?;
     }
     // The plot and the time series.
-    let series: [(&str, &str, &[&str]); 5] = [
+    let series: [(&str, &str, &[&str]); 6] = [
         (
             "2D",
             "nominal stress (MPa) against gauge displacement (mm)",
@@ -234,6 +234,14 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
                 "+ /curves/dissipated_energy_mj",
                 "+ /curves/plastic_energy_mj",
                 "+ /curves/crack_energy_mj",
+            ],
+        ),
+        (
+            "TimeSeries",
+            "ahead of the split tip: f and the plastic share γp/γ12 of the element it enters next",
+            &[
+                "+ /curves/split_tip_initiation_index",
+                "+ /curves/split_tip_plastic_share",
             ],
         ),
         ("TextLog", "log", &["+ /log"]),
@@ -266,8 +274,8 @@ fn log_blueprint(rec: &RecordingStream, world: &World) -> Result<(), rerun::Reco
         rec,
         22,
         ContainerKind::Vertical,
-        views(10..15),
-        &[2.0, 1.0, 1.0, 1.0, 1.0],
+        views(10..16),
+        &[2.0, 1.0, 1.0, 1.0, 1.0, 1.0],
         &[],
     )?;
     log_container(rec, 23, ContainerKind::Horizontal, vec![c(21), c(22)], &[], &[3.0, 2.0])?;
@@ -657,6 +665,14 @@ pub fn log_increment(world: &mut World) {
         ("split_tip_shear_stress_mpa", m.split_tip_shear_stress_mpa),
         ("split_tip_plastic_shear_strain", m.split_tip_plastic_shear_strain),
         ("split_tip_initiation_index", m.split_tip_initiation_index),
+        (
+            "split_tip_plastic_share",
+            if m.split_tip_shear_strain > 0.0 {
+                m.split_tip_plastic_shear_strain / m.split_tip_shear_strain
+            } else {
+                0.0
+            },
+        ),
     ];
     for (name, v) in scalars {
         let _ = sink.rec.log(format!("curves/{name}"), &rerun::Scalars::single(v));
