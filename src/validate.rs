@@ -430,7 +430,9 @@ pub fn validate_dir_with(out: &Path, ttext: &str, label: &Path) -> Result<Valida
     }
 
     let misses = if failed {
-        miss_analysis(&checks, &h, &hpath, &s, peak, ipk)?
+        let le = s.get("element_size_mm").and_then(|v| v.as_f64()).unwrap_or(0.0);
+        let profile = failed_width_profile(out, &t, ipk + 1, le);
+        miss_analysis(&checks, &h, &hpath, &s, peak, ipk, &profile)?
     } else {
         Vec::new()
     };
@@ -503,6 +505,88 @@ fn fmt_stress(v: Option<f64>) -> String {
     v.map_or("not reached".into(), |s| format!("{s:.0} MPa"))
 }
 
+/// The failed interface zone by x at the increment `increment` of the run's `patterns.jsonl`:
+/// for each column [k·le, (k+1)·le) of the failed interface elements' centroids, the largest
+/// distance of their corners from the notch-tip line y = W/2 − a (the line the split runs
+/// along), sorted by x. Empty without the file, the increment, `le` or a failed element.
+fn failed_width_profile(out: &Path, t: &toml::Table, increment: usize, le: f64) -> Vec<(f64, f64)> {
+    let Ok(text) = std::fs::read_to_string(out.join("patterns.jsonl")) else {
+        return Vec::new();
+    };
+    if !(le > 0.0) {
+        return Vec::new();
+    }
+    let Some(line) = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<PatternLine>(l).ok())
+        .find(|p| p.increment == increment)
+    else {
+        return Vec::new();
+    };
+    let g = |k: &str, d: f64| {
+        t.get("geometry")
+            .and_then(|x| x.get(k))
+            .and_then(|x| x.as_float())
+            .unwrap_or(d)
+    };
+    let yt = g("width", 20.0) / 2.0 - g("notch_depth", 5.0);
+    let mut cols: std::collections::BTreeMap<i64, f64> = std::collections::BTreeMap::new();
+    for q in line.interfaces.iter().filter(|q| q[8] >= 2.0) {
+        let xc = (q[0] + q[2] + q[4] + q[6]) / 4.0;
+        let w = [q[1], q[3], q[5], q[7]]
+            .iter()
+            .map(|y| (y - yt).abs())
+            .fold(0.0, f64::max);
+        let c = cols.entry((xc / le).floor() as i64).or_insert(0.0);
+        *c = c.max(w);
+    }
+    cols.into_iter().map(|(k, w)| (k as f64 * le, w)).collect()
+}
+
+/// The shape of the failed zone from its width profile (see [`failed_width_profile`]): its width
+/// at the notch plane, where the strip one element row wide (width ≤ le) begins (after the last
+/// wider column), the angle fitted over the columns before it, and how far the strip runs. Empty
+/// for no profile.
+fn wedge_shape(profile: &[(f64, f64)], le: f64) -> String {
+    let (Some(&(x0, w0)), true) = (profile.first(), le > 0.0) else {
+        return String::new();
+    };
+    let one_row = |w: f64| w <= le * (1.0 + 1e-9);
+    let end = profile.last().map_or(x0, |p| p.0 + le);
+    let mut t = format!(
+        " By x (the failed interface elements of `patterns.jsonl` at the peak, their distance from \
+         the notch-tip line, in columns of le = {le:.2} mm): {w0:.2} mm wide at x = {x0:.1}–{:.1} mm",
+        x0 + le
+    );
+    // The strip: the columns after the last one wider than one element row.
+    match profile.iter().rposition(|&(_, w)| !one_row(w)) {
+        Some(last) if last + 1 < profile.len() => {
+            let wide = &profile[..=last];
+            let n = wide.len() as f64;
+            let (mx, my) = wide.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+            let (sxy, sxx) = wide.iter().fold((0.0, 0.0), |a, p| {
+                (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx).powi(2))
+            });
+            let angle = if wide.len() >= 3 && sxx > 0.0 {
+                format!(
+                    " (a fit over the columns before: {:.1}°)",
+                    (sxy / sxx).abs().atan().to_degrees()
+                )
+            } else {
+                String::new()
+            };
+            t += &format!(
+                ", narrowing to one element row from x = {:.1} mm on{angle}, and one row wide from there \
+                 to x = {end:.1} mm.",
+                profile[last + 1].0
+            );
+        }
+        Some(_) => t += &format!(", wider than one element row to its end at x = {end:.1} mm."),
+        None => t += &format!(", one element row wide all along, to x = {end:.1} mm."),
+    }
+    t
+}
+
 /// Facts from the run's own files for each failed row, so that a miss comes with the numbers
 /// that explain it (not an interpretation): how the split grew with the load, how much of the
 /// interface is failed or only softening, when the cracks came, where the curve bent, where and
@@ -514,6 +598,7 @@ fn miss_analysis(
     s: &serde_json::Value,
     peak: f64,
     ipk: usize,
+    profile: &[(f64, f64)],
 ) -> Result<Vec<(String, String)>, ValidateError> {
     let stress = h.col("nominal_stress_mpa", hpath)?;
     let num = |k: &str| s.get(k).and_then(|v| v.as_f64()).unwrap_or(0.0);
@@ -628,9 +713,10 @@ fn miss_analysis(
                 "At the peak the split is {l:.2} mm long; the interface has {af:.2} mm² failed and \
                  {ap:.2} mm² in the process zone (softening, not failed). A triangle of area A along \
                  a split of length L has the angle atan(2A/L²): {:.1}° for the failed area, {:.1}° \
-                 with the process zone as well. The wedge angle is fitted to the failed front.",
+                 with the process zone as well. The wedge angle is fitted to the failed front.{}",
                 tri(af),
-                tri(af + ap)
+                tri(af + ap),
+                wedge_shape(profile, num("element_size_mm"))
             )
         } else if q.starts_with("transverse crack density") {
             let dens = h.col("transverse_crack_density_per_mm", hpath)?;
@@ -1071,7 +1157,7 @@ mod tests {
 
     /// The misses of a three-row history whose peak (250 MPa) is its last row.
     fn misses(checks: &[Check], h: &HistoryTable, s: &serde_json::Value) -> Vec<(String, String)> {
-        miss_analysis(checks, h, Path::new("history.csv"), s, 250.0, 2).unwrap()
+        miss_analysis(checks, h, Path::new("history.csv"), s, 250.0, 2, &[]).unwrap()
     }
 
     fn failed(quantity: &str) -> Check {
@@ -1159,6 +1245,29 @@ mod tests {
             t.contains("at increment 2 (200.0 MPa) |τ12| = 70.0 MPa on average and 79.0 MPa at the tip point, γ12 = 0.0400 (50 % of it plastic), f = 0.990."),
             "{t}"
         );
+    }
+
+    /// The failed zone's shape from its width profile: a wedge over the columns wider than one
+    /// element row (widths 1.0, 0.8, 0.6, 0.4 mm at x = 0, 0.2, 0.4, 0.6: slope −1, 45°), then a
+    /// strip one row wide (0.2 mm) to x = 1.2 mm; no profile, no sentence.
+    #[test]
+    fn the_wedge_shape_is_read_off_the_width_profile() {
+        let p = [(0.0, 1.0), (0.2, 0.8), (0.4, 0.6), (0.6, 0.4), (0.8, 0.2), (1.0, 0.2)];
+        let t = wedge_shape(&p, 0.2);
+        assert!(t.contains("1.00 mm wide at x = 0.0–0.2 mm"), "{t}");
+        assert!(
+            t.contains("narrowing to one element row from x = 0.8 mm on (a fit over the columns before: 45.0°), and one row wide from there to x = 1.2 mm."),
+            "{t}"
+        );
+        assert_eq!(wedge_shape(&[], 0.2), "");
+        let wide = wedge_shape(&[(0.0, 0.6), (0.2, 0.4)], 0.2);
+        assert!(
+            wide.ends_with("wider than one element row to its end at x = 0.4 mm."),
+            "{wide}"
+        );
+        // A narrow column inside the wedge does not end it: the strip starts after the last wide one.
+        let dip = wedge_shape(&[(0.0, 0.8), (0.2, 0.2), (0.4, 0.6), (0.6, 0.2)], 0.2);
+        assert!(dip.contains("one element row from x = 0.6 mm on"), "{dip}");
     }
 
     /// The density miss states the cracks' mean spacing in element lengths against the spacing
