@@ -1270,6 +1270,44 @@ mod tests {
         assert!(dip.contains("one element row from x = 0.6 mm on"), "{dip}");
     }
 
+    /// The width profile is read off the requested increment of `patterns.jsonl`: failed
+    /// interface elements only (state 2, not the process zone's 1), by the column of their
+    /// centroid, as the largest corner distance from y = W/2 − a (here 10 − 5 = 5 mm).
+    #[test]
+    fn the_width_profile_comes_from_the_failed_interface_elements() {
+        let dir = std::env::temp_dir().join(format!("afem_profile_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let quad =
+            |x0: f64, x1: f64, y0: f64, y1: f64, st: u8| format!("[{x0},{y0},{x1},{y0},{x1},{y1},{x0},{y1},{st}]");
+        let line = |inc: usize, q: &[String]| {
+            format!(
+                r#"{{"increment":{inc},"stress":1.0,"segments":[],"interfaces":[{}]}}"#,
+                q.join(",")
+            )
+        };
+        let text = [
+            line(1, &[quad(0.0, 0.2, 3.0, 5.0, 2)]),
+            line(
+                2,
+                &[
+                    quad(0.0, 0.2, 4.0, 5.0, 2),
+                    quad(0.0, 0.2, 3.0, 4.0, 1),
+                    quad(0.2, 0.4, 4.8, 5.0, 2),
+                    quad(0.2, 0.4, 5.0, 5.2, 2),
+                ],
+            ),
+        ]
+        .join("\n");
+        std::fs::write(dir.join("patterns.jsonl"), text).unwrap();
+        let t: toml::Table = toml::from_str("[geometry]\nwidth = 20.0\nnotch_depth = 5.0").unwrap();
+        let p = failed_width_profile(&dir, &t, 2, 0.2);
+        assert_eq!(p.len(), 2, "{p:?}");
+        assert!((p[0].0 - 0.0).abs() < 1e-12 && (p[0].1 - 1.0).abs() < 1e-12, "{p:?}");
+        assert!((p[1].0 - 0.2).abs() < 1e-12 && (p[1].1 - 0.2).abs() < 1e-12, "{p:?}");
+        assert!(failed_width_profile(&dir, &t, 3, 0.2).is_empty(), "no such increment");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
     /// The density miss states the cracks' mean spacing in element lengths against the spacing
     /// rule of DESIGN 3.3: 2.4 /mm along 10 mm is 24 cracks, 10/(24 · 0.2) = 2.08 element lengths
     /// apart, and the rule's density 1/(2 le) = 2.50 /mm; without `element_size_mm` the sentence
