@@ -79,11 +79,11 @@ pub fn history_row(m: &Measures, rounds: usize) -> String {
         m.open_transverse_cracks.to_string(),
         format!("{:e}", m.open_transverse_crack_density_per_mm),
         format!("{:e}", m.dynamic_release_mj),
-        format!("{:e}", m.split_tip_shear_stress_mpa),
-        format!("{:e}", m.split_tip_shear_stress_at_tip_mpa),
-        format!("{:e}", m.split_tip_shear_strain),
-        format!("{:e}", m.split_tip_plastic_shear_strain),
-        format!("{:e}", m.split_tip_initiation_index),
+        format!("{:e}", m.split_tip.shear_stress_mpa),
+        format!("{:e}", m.split_tip.shear_stress_at_tip_mpa),
+        format!("{:e}", m.split_tip.shear_strain),
+        format!("{:e}", m.split_tip.plastic_shear_strain),
+        format!("{:e}", m.split_tip.initiation_index),
     ];
     v.join(",")
 }

@@ -662,13 +662,13 @@ pub fn log_increment(world: &mut World) {
         ("transverse_cracks", m.transverse_cracks as f64),
         ("transverse_crack_density_per_mm", m.transverse_crack_density_per_mm),
         ("crack_energy_mj", m.crack_energy_mj),
-        ("split_tip_shear_stress_mpa", m.split_tip_shear_stress_mpa),
-        ("split_tip_plastic_shear_strain", m.split_tip_plastic_shear_strain),
-        ("split_tip_initiation_index", m.split_tip_initiation_index),
+        ("split_tip_shear_stress_mpa", m.split_tip.shear_stress_mpa),
+        ("split_tip_plastic_shear_strain", m.split_tip.plastic_shear_strain),
+        ("split_tip_initiation_index", m.split_tip.initiation_index),
         (
             "split_tip_plastic_share",
-            if m.split_tip_shear_strain > 0.0 {
-                m.split_tip_plastic_shear_strain / m.split_tip_shear_strain
+            if m.split_tip.shear_strain > 0.0 {
+                m.split_tip.plastic_shear_strain / m.split_tip.shear_strain
             } else {
                 0.0
             },

@@ -323,26 +323,11 @@ pub struct Measures {
     pub open_transverse_cracks: usize,
     /// Open transverse cracks per mm of split length (same band as the density).
     pub open_transverse_crack_density_per_mm: f64,
-    /// |τ12| (MPa), element average in the ply frame, of the uncut element across the split's
-    /// growing tip (the next element the split enters; 0 without a split). With the three fields
-    /// after it, the state that holds the split back: what the growth check sees there. Not kept
-    /// in restart files (recomputed every increment; written to `history.csv`).
+    /// The uncut element across the split's growing tip (the next element the split enters;
+    /// all zero without a split): what the growth check sees there. Not kept in restart files
+    /// (recomputed every increment; written to `history.csv` as the `split_tip_*` columns).
     #[serde(skip)]
-    pub split_tip_shear_stress_mpa: f64,
-    /// |τ12| (MPa) of that element extrapolated from its Gauss points to the split's tip point
-    /// (what the growth check reads besides the average, `cracking.growth_stress = "tip"`; 0 when
-    /// it is not computed).
-    #[serde(skip)]
-    pub split_tip_shear_stress_at_tip_mpa: f64,
-    /// |γ12| (-), element average, of that element.
-    #[serde(skip)]
-    pub split_tip_shear_strain: f64,
-    /// Plastic shear strain magnitude (-), element average, of that element (Ramberg–Osgood).
-    #[serde(skip)]
-    pub split_tip_plastic_shear_strain: f64,
-    /// Initiation index f (DESIGN 3.2) of that element: the split enters it at f ≥ 1.
-    #[serde(skip)]
-    pub split_tip_initiation_index: f64,
+    pub split_tip: SplitTipState,
     /// Fully failed interface area, D ≥ 1 (mm²).
     pub delaminated_area_mm2: f64,
     /// Delamination wedge angle (degrees).
@@ -413,6 +398,25 @@ impl Measures {
             .map(|k| self.prescribed_forces[k].1)
             .unwrap_or(0.0)
     }
+}
+
+/// The state of the uncut ply element across the split's growing tip (the one the split enters
+/// next): element averages in the ply frame and its initiation index.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SplitTipState {
+    /// Quad of the element.
+    pub quad: usize,
+    /// |τ12| (MPa), element average.
+    pub shear_stress_mpa: f64,
+    /// |τ12| (MPa) extrapolated to the split's tip point (what the growth check reads besides
+    /// the average, `cracking.growth_stress = "tip"`; 0 when it is not computed).
+    pub shear_stress_at_tip_mpa: f64,
+    /// |γ12| (-), element average.
+    pub shear_strain: f64,
+    /// Plastic shear strain magnitude (-), element average (Ramberg–Osgood).
+    pub plastic_shear_strain: f64,
+    /// Initiation index f (DESIGN 3.2): the split enters the element at f ≥ 1.
+    pub initiation_index: f64,
 }
 
 /// The run's accumulated results.

@@ -429,9 +429,12 @@ pub fn validate_dir_with(out: &Path, ttext: &str, label: &Path) -> Result<Valida
         });
     }
 
+    // Read once: the failed zone's profile below and the crack-pattern plots at the end (whose
+    // error, if the file is damaged, comes where the plots are written).
+    let patterns = read_patterns(out);
     let misses = if failed {
         let le = s.get("element_size_mm").and_then(|v| v.as_f64()).unwrap_or(0.0);
-        let profile = failed_width_profile(out, &t, ipk + 1, le);
+        let profile = failed_width_profile(patterns.as_deref().unwrap_or(&[]), &t, ipk + 1, le);
         miss_analysis(&checks, &h, &hpath, &s, peak, ipk, &profile)?
     } else {
         Vec::new()
@@ -445,7 +448,7 @@ pub fn validate_dir_with(out: &Path, ttext: &str, label: &Path) -> Result<Valida
     };
     write_markdown(out, &report)?;
     write_plots(out, &t, &tpath, stress, gauge, split, density, delam)?;
-    write_patterns(out, &t, peak)?;
+    write_patterns(out, &patterns?, &t, peak)?;
     Ok(report)
 }
 
@@ -505,30 +508,19 @@ fn fmt_stress(v: Option<f64>) -> String {
     v.map_or("not reached".into(), |s| format!("{s:.0} MPa"))
 }
 
-/// The failed interface zone by x at the increment `increment` of the run's `patterns.jsonl`:
+/// The failed interface zone by x at the increment `increment` of the run's `patterns.jsonl`
+/// (its `lines`, [`read_patterns`]):
 /// for each column [k·le, (k+1)·le) of the failed interface elements' centroids, the largest
 /// distance of their corners from the notch-tip line y = W/2 − a (the line the split runs
-/// along), sorted by x. Empty without the file, the increment, `le` or a failed element.
-fn failed_width_profile(out: &Path, t: &toml::Table, increment: usize, le: f64) -> Vec<(f64, f64)> {
-    let Ok(text) = std::fs::read_to_string(out.join("patterns.jsonl")) else {
-        return Vec::new();
-    };
+/// along), sorted by x. Empty without the increment, `le` or a failed element.
+fn failed_width_profile(lines: &[PatternLine], t: &toml::Table, increment: usize, le: f64) -> Vec<(f64, f64)> {
     if !(le > 0.0) {
         return Vec::new();
     }
-    let Some(line) = text
-        .lines()
-        .filter_map(|l| serde_json::from_str::<PatternLine>(l).ok())
-        .find(|p| p.increment == increment)
-    else {
+    let Some(line) = lines.iter().find(|p| p.increment == increment) else {
         return Vec::new();
     };
-    let g = |k: &str, d: f64| {
-        t.get("geometry")
-            .and_then(|x| x.get(k))
-            .and_then(|x| x.as_float())
-            .unwrap_or(d)
-    };
+    let g = |k: &str, d: f64| geometry(t, k, d);
     let yt = g("width", 20.0) / 2.0 - g("notch_depth", 5.0);
     let mut cols: std::collections::BTreeMap<i64, f64> = std::collections::BTreeMap::new();
     for q in line.interfaces.iter().filter(|q| q[8] >= 2.0) {
@@ -561,20 +553,8 @@ fn wedge_shape(profile: &[(f64, f64)], le: f64) -> String {
     // The strip: the columns after the last one wider than one element row.
     match profile.iter().rposition(|&(_, w)| !one_row(w)) {
         Some(last) if last + 1 < profile.len() => {
-            let wide = &profile[..=last];
-            let n = wide.len() as f64;
-            let (mx, my) = wide.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
-            let (sxy, sxx) = wide.iter().fold((0.0, 0.0), |a, p| {
-                (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx).powi(2))
-            });
-            let angle = if wide.len() >= 3 && sxx > 0.0 {
-                format!(
-                    " (a fit over the columns before: {:.1}°)",
-                    (sxy / sxx).abs().atan().to_degrees()
-                )
-            } else {
-                String::new()
-            };
+            let angle = crate::systems::measure::fitted_angle_deg(&profile[..=last])
+                .map_or(String::new(), |a| format!(" (a fit over the columns before: {a:.1}°)"));
             t += &format!(
                 ", narrowing to one element row from x = {:.1} mm on{angle}, and one row wide from there \
                  to x = {end:.1} mm.",
@@ -901,6 +881,41 @@ fn write_plots(
     Ok(())
 }
 
+/// The lines of the run's `patterns.jsonl` (none when the run wrote none; a last line cut short
+/// by a killed run ends the file; any other bad line is an error naming it).
+fn read_patterns(out: &Path) -> Result<Vec<PatternLine>, ValidateError> {
+    let path = out.join("patterns.jsonl");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(Vec::new());
+    };
+    let mut lines = Vec::new();
+    let count = text.lines().count();
+    for (k, l) in text.lines().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<PatternLine>(l) {
+            Ok(p) => lines.push(p),
+            Err(_) if k + 1 == count => break,
+            Err(e) => {
+                return Err(ValidateError::Format {
+                    path,
+                    message: format!("line {}: {e}", k + 1),
+                })
+            }
+        }
+    }
+    Ok(lines)
+}
+
+/// A number of the targets table's `[geometry]`, or `d`.
+fn geometry(t: &toml::Table, key: &str, d: f64) -> f64 {
+    t.get("geometry")
+        .and_then(|x| x.get(key))
+        .and_then(|x| x.as_float())
+        .unwrap_or(d)
+}
+
 /// One increment of `patterns.jsonl`.
 #[derive(serde::Deserialize)]
 struct PatternLine {
@@ -915,37 +930,11 @@ struct PatternLine {
 /// the notch region; segments coloured by kind (transverse blue, splitting red, off-axis green),
 /// faded while their damage is below 1; interfaces drawn under both panels (delaminated dark grey,
 /// process zone light grey). Silently skipped when the run wrote no `patterns.jsonl`.
-fn write_patterns(out: &Path, t: &toml::Table, peak: f64) -> Result<(), ValidateError> {
-    let path = out.join("patterns.jsonl");
-    let Ok(text) = std::fs::read_to_string(&path) else {
-        return Ok(());
-    };
-    let mut lines = Vec::new();
-    for (k, l) in text.lines().enumerate() {
-        if l.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str::<PatternLine>(l) {
-            Ok(p) => lines.push(p),
-            // A line cut short by a killed run ends the file.
-            Err(_) if k + 1 == text.lines().count() => break,
-            Err(e) => {
-                return Err(ValidateError::Format {
-                    path,
-                    message: format!("line {}: {e}", k + 1),
-                })
-            }
-        }
-    }
+fn write_patterns(out: &Path, lines: &[PatternLine], t: &toml::Table, peak: f64) -> Result<(), ValidateError> {
     if lines.is_empty() {
         return Ok(());
     }
-    let g = |k: &str, d: f64| {
-        t.get("geometry")
-            .and_then(|x| x.get(k))
-            .and_then(|x| x.as_float())
-            .unwrap_or(d)
-    };
+    let g = |k: &str, d: f64| geometry(t, k, d);
     let (w, a, ang) = (g("width", 20.0), g("notch_depth", 5.0), g("notch_angle_deg", 60.0));
     let ipk = peak_index(lines.iter().map(|l| l.stress));
     for pct in [25usize, 65, 100] {
@@ -1300,11 +1289,12 @@ mod tests {
         .join("\n");
         std::fs::write(dir.join("patterns.jsonl"), text).unwrap();
         let t: toml::Table = toml::from_str("[geometry]\nwidth = 20.0\nnotch_depth = 5.0").unwrap();
-        let p = failed_width_profile(&dir, &t, 2, 0.2);
+        let lines = read_patterns(&dir).unwrap();
+        let p = failed_width_profile(&lines, &t, 2, 0.2);
         assert_eq!(p.len(), 2, "{p:?}");
         assert!((p[0].0 - 0.0).abs() < 1e-12 && (p[0].1 - 1.0).abs() < 1e-12, "{p:?}");
         assert!((p[1].0 - 0.2).abs() < 1e-12 && (p[1].1 - 0.2).abs() < 1e-12, "{p:?}");
-        assert!(failed_width_profile(&dir, &t, 3, 0.2).is_empty(), "no such increment");
+        assert!(failed_width_profile(&lines, &t, 3, 0.2).is_empty(), "no such increment");
         std::fs::remove_dir_all(&dir).ok();
     }
 

@@ -9,7 +9,9 @@ use crate::components::{
     PlyIntegration, SegmentPoints,
 };
 use crate::element::physical_derivatives;
-use crate::resources::{Dofs, Equilibrium, GlobalSystem, History, LoadState, Measures, MeshGeometry, RunInfo};
+use crate::resources::{
+    Dofs, Equilibrium, GlobalSystem, History, LoadState, Measures, MeshGeometry, RunInfo, SplitTipState,
+};
 
 /// Damage state of an interface point, as the measures count it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -192,24 +194,6 @@ pub struct CrackMeasures {
     pub split_tip: Option<SplitTipState>,
 }
 
-/// The state of the uncut ply element across the split's growing tip (the one the split enters
-/// next): element averages in the ply frame and its initiation index.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct SplitTipState {
-    /// Quad of the element.
-    pub quad: usize,
-    /// |τ12| (MPa), element average.
-    pub shear_stress_mpa: f64,
-    /// |τ12| (MPa) extrapolated to the tip point (0 when not computed).
-    pub shear_stress_at_tip_mpa: f64,
-    /// |γ12| (-).
-    pub shear_strain: f64,
-    /// Plastic shear strain magnitude (-).
-    pub plastic_shear_strain: f64,
-    /// Initiation index f (DESIGN 3.2).
-    pub initiation_index: f64,
-}
-
 /// The [`SplitTipState`] of the crack `crack`: its tip farther along x (the split grows away
 /// from the notch plane), and the element of the same ply across that tip's edge.
 fn split_tip_state(world: &mut World, crack: &CrackInstance) -> Option<SplitTipState> {
@@ -348,19 +332,26 @@ pub fn crack_measures(world: &mut World) -> CrackMeasures {
             }
         }
         let pts: Vec<(f64, f64)> = cols.iter().map(|(&k, &w)| ((k as f64 + 0.5) * h, w)).collect();
-        if pts.len() >= 3 {
-            let n = pts.len() as f64;
-            let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-            let (mx, my) = (sx / n, sy / n);
-            let (sxy, sxx) = pts.iter().fold((0.0, 0.0), |a, p| {
-                (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx).powi(2))
-            });
-            if sxx > 0.0 {
-                m.wedge_angle = (sxy / sxx).abs().atan().to_degrees();
-            }
+        if let Some(a) = fitted_angle_deg(&pts) {
+            m.wedge_angle = a;
         }
     }
     m
+}
+
+/// The angle (degrees) of the least-squares line through `pts` (x, width): atan of the slope's
+/// magnitude (DESIGN 5.1's wedge fit); None for fewer than three points or a single x.
+pub fn fitted_angle_deg(pts: &[(f64, f64)]) -> Option<f64> {
+    if pts.len() < 3 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mx, my) = (sx / n, sy / n);
+    let (sxy, sxx) = pts.iter().fold((0.0, 0.0), |a, p| {
+        (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx).powi(2))
+    });
+    (sxx > 0.0).then(|| (sxy / sxx).abs().atan().to_degrees())
 }
 
 /// Adds the crack measures and the crack energy to the current measures.
@@ -399,12 +390,7 @@ pub fn measure_cracks(world: &mut World) {
     m.open_transverse_cracks = cm.open_transverse;
     m.open_transverse_crack_density_per_mm = cm.open_density;
     m.delamination_angle_deg = cm.wedge_angle;
-    let tip = cm.split_tip.unwrap_or_default();
-    m.split_tip_shear_stress_mpa = tip.shear_stress_mpa;
-    m.split_tip_shear_stress_at_tip_mpa = tip.shear_stress_at_tip_mpa;
-    m.split_tip_shear_strain = tip.shear_strain;
-    m.split_tip_plastic_shear_strain = tip.plastic_shear_strain;
-    m.split_tip_initiation_index = tip.initiation_index;
+    m.split_tip = cm.split_tip.unwrap_or_default();
     m.cracks = cm.cracks;
     m.cut_elements = cm.cut_elements;
     m.crack_energy_mj = crack_energy;

@@ -155,11 +155,11 @@ fn split_tip_state_is_the_element_the_split_enters_next() {
     let last = w.resource::<History>().rows.last().expect("a row").clone();
     assert_eq!(
         [
-            last.split_tip_shear_stress_mpa,
-            last.split_tip_shear_stress_at_tip_mpa,
-            last.split_tip_shear_strain,
-            last.split_tip_plastic_shear_strain,
-            last.split_tip_initiation_index
+            last.split_tip.shear_stress_mpa,
+            last.split_tip.shear_stress_at_tip_mpa,
+            last.split_tip.shear_strain,
+            last.split_tip.plastic_shear_strain,
+            last.split_tip.initiation_index
         ]
         .map(f64::to_bits),
         [tau, at_tip, gamma, gp, f.0].map(f64::to_bits),
