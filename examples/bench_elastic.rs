@@ -3,14 +3,16 @@
 //! Builds the DNT quarter model of `assets/dnt_baseline.toml` with every damage mechanism off, at
 //! le = 0.2 and 0.1 mm (or the sizes given as arguments), and prints: dofs, non-zeros, pattern
 //! build, symbolic analysis, assembly (element kernels + scatter, median of 5), numeric LDLᵀ
-//! factorization, triangular solve, one full elastic increment, and peak resident memory.
+//! factorization and triangular solve (median of 5 each) as the run does them (two domains and a
+//! separator, `src/domains.rs`, where the system splits; the separator's dof count) and on the
+//! whole matrix, one full elastic increment, and peak resident memory.
 //!
 //! Run: `cargo run --release --example bench_elastic -- [--threads N] [le ...]`
 //!
 //! 1. load the case and switch the mechanisms off;
 //! 2. build the world (entities, dof map);
 //! 3. run the Newton schedule once (pattern, slots, symbolic analysis, first assembly);
-//! 4. time repeated assemblies, a factorization and a solve;
+//! 4. time repeated assemblies, factorizations and solves (two domains, then the whole matrix);
 //! 5. time one elastic increment through the whole pipeline.
 
 use std::time::Instant;
@@ -20,6 +22,7 @@ use afem::model::build_world;
 use afem::pipeline::{run_load_steps, NewtonIteration, TangentAssembly};
 use afem::resources::{GlobalSystem, StageTimers};
 use afem::run::peak_rss_mib;
+use afem::solver::LinearSolver;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
@@ -42,7 +45,9 @@ fn main() {
     }
     let path = afem::source_root().join("assets/dnt_baseline.toml");
     println!("threads {threads}");
-    println!("le_mm,dofs,free_dofs,nnz,pattern_s,symbolic_s,assembly_s,numeric_s,solve_s,increment_s,peak_rss_mib");
+    println!(
+        "le_mm,dofs,free_dofs,nnz,pattern_s,symbolic_s,assembly_s,separator_dofs,numeric_s,solve_s,numeric_whole_s,solve_whole_s,increment_s,peak_rss_mib"
+    );
     for h in sizes {
         // 1. case
         let mut case = CaseConfig::load(&path).expect("baseline case");
@@ -67,24 +72,34 @@ fn main() {
             world.run_schedule(TangentAssembly);
             asm.push(t0.elapsed().as_secs_f64());
         }
-        let (numeric, solve) = {
+        let time = |solver: &mut LinearSolver, values: &[f64]| {
+            let (mut numeric, mut solve) = (Vec::new(), Vec::new());
+            for _ in 0..5 {
+                let t0 = Instant::now();
+                solver.factorize(values).expect("factorize");
+                numeric.push(t0.elapsed().as_secs_f64());
+                let mut b = vec![1.0; solver.n()];
+                let t1 = Instant::now();
+                solver.solve(values, &mut b).expect("solve");
+                solve.push(t1.elapsed().as_secs_f64());
+            }
+            (median(numeric), median(solve))
+        };
+        let (separator, (numeric, solve), (numeric_whole, solve_whole)) = {
             let mut sys = world.resource_mut::<GlobalSystem>();
             let sys = &mut *sys;
             let solver = sys.solver.as_mut().expect("solver");
-            let t0 = Instant::now();
-            solver.factorize(&sys.values).expect("factorize");
-            let numeric = t0.elapsed().as_secs_f64();
-            let mut b = vec![1.0; solver.n()];
-            let t1 = Instant::now();
-            solver.solve(&sys.values, &mut b).expect("solve");
-            (numeric, t1.elapsed().as_secs_f64())
+            let separator = solver.split().map_or(0, |s| s.0);
+            let split = time(solver, &sys.values);
+            let mut whole = LinearSolver::new(&sys.pattern, Default::default()).expect("symbolic");
+            (separator, split, time(&mut whole, &sys.values))
         };
         // 5. one elastic increment through the pipeline (predictor + check iteration)
         let t0 = Instant::now();
         let _ = run_load_steps(&mut world, |_| {});
         let inc = t0.elapsed().as_secs_f64();
         println!(
-            "{h},{},{},{nnz},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.0}",
+            "{h},{},{},{nnz},{:.4},{:.4},{:.4},{separator},{:.4},{:.4},{:.4},{:.4},{:.4},{:.0}",
             report.dofs,
             report.free_dofs,
             t.pattern,
@@ -92,6 +107,8 @@ fn main() {
             median(asm),
             numeric,
             solve,
+            numeric_whole,
+            solve_whole,
             inc,
             peak_rss_mib()
         );

@@ -583,6 +583,12 @@ pub struct SolverConfig {
     /// kept with it. A consistent phase factorizes at each iteration. Default 3.
     #[serde(default = "default_secant_factor_reuse")]
     pub secant_factor_reuse: usize,
+    /// Factorize the tangent as two domains and a separator, one domain per thread
+    /// (`src/domains.rs`), where the system has at least 4 000 dofs and a balanced split; a
+    /// factorization that fails that way is redone on the whole matrix. `false`: always the whole
+    /// matrix (one thread). Default true.
+    #[serde(default = "default_true")]
+    pub two_domains: bool,
 }
 
 fn default_secant_factor_reuse() -> usize {
@@ -634,6 +640,7 @@ impl Default for SolverConfig {
             secant_scale: default_secant_scale(),
             secant_extrapolation: default_extrapolation(),
             secant_factor_reuse: default_secant_factor_reuse(),
+            two_domains: true,
             stall_tolerance: None,
             cascade_tolerance: None,
             viscosity: 0.0,

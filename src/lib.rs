@@ -39,6 +39,7 @@ pub mod compare;
 pub mod components;
 pub mod config;
 pub mod cut;
+pub mod domains;
 pub mod element;
 pub mod material;
 pub mod mesh;

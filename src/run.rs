@@ -122,6 +122,14 @@ pub struct Summary {
     pub lblt_fallbacks: usize,
     /// LU fallbacks.
     pub lu_fallbacks: usize,
+    /// Numeric factorizations done as two domains and a separator (`solver.two_domains`;
+    /// counted since the run's start or its last restart).
+    #[serde(default)]
+    pub two_domain_factorizations: usize,
+    /// Two-domain factorizations or solves redone on the whole matrix (a zero pivot in a half or
+    /// an inaccurate solution; since the start or the last restart).
+    #[serde(default)]
+    pub two_domain_fallbacks: usize,
     /// Assemblies: evaluations of every element at a trial state, with the scatter of the
     /// residual (Newton iterates, line-search and backtracking trials, re-evaluations).
     pub assemblies: usize,
@@ -245,6 +253,8 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         numeric_factorizations: sys.counters.numeric_factorizations,
         lblt_fallbacks: sys.counters.lblt_fallbacks,
         lu_fallbacks: sys.counters.lu_fallbacks,
+        two_domain_factorizations: sys.counters.two_domain_factorizations,
+        two_domain_fallbacks: sys.counters.two_domain_fallbacks,
         assemblies: sys.assemblies,
         stage_times_s: *world.resource::<StageTimers>(),
         peak_memory_mib: peak_rss_mib(),

@@ -32,6 +32,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
 
 use crate::assembly::SparsePattern;
+use crate::domains::TwoDomainLdlt;
 
 /// Failure of the linear solve (a status the Newton loop acts on).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -58,6 +59,14 @@ pub struct SolverCounters {
     pub lu_fallbacks: usize,
     /// Symbolic LU analyses.
     pub lu_symbolic_analyses: usize,
+    /// Numeric factorizations done as two domains and a separator ([`crate::domains`]); not
+    /// kept in a checkpoint (a resumed run counts from its restart).
+    #[serde(skip)]
+    pub two_domain_factorizations: usize,
+    /// Two-domain factorizations or solves that failed (a zero pivot in a half, a non-finite or
+    /// inaccurate solution) and were redone on the whole matrix; not kept in a checkpoint.
+    #[serde(skip)]
+    pub two_domain_fallbacks: usize,
 }
 
 /// Timings of the last factorization/solve (seconds).
@@ -69,6 +78,9 @@ pub struct SolverTimes {
     pub numeric: f64,
     /// Last triangular solve.
     pub solve: f64,
+    /// Symbolic analysis made after construction (the whole matrix's, on the first fallback of
+    /// a two-domain solver), not yet booked by the caller.
+    pub late_symbolic: f64,
 }
 
 /// The factorization that holds the current factor.
@@ -80,6 +92,8 @@ enum Factor {
     Lblt,
     /// Sparse LU of the mirrored full matrix.
     Lu,
+    /// Two domains and a separator ([`TwoDomainLdlt`]).
+    TwoDomain,
 }
 
 /// Buffers of the pivoted LBLᵀ.
@@ -94,6 +108,31 @@ struct Lblt {
 pub struct LinearSolver {
     /// The stored lower triangle (dof order): the residual check and the LU fallback use it.
     pattern: SymbolicSparseColMat<usize>,
+    /// The whole-matrix LDLᵀ (built on construction, or on the first fallback of a two-domain
+    /// solver).
+    whole: Option<Whole>,
+    lu_symbolic: Option<SymbolicLu<usize>>,
+    /// Full (both triangles) pattern for LU, and for each of its entries the index of the stored
+    /// lower-triangle value it mirrors (built on the first fallback).
+    lu_full: Option<(SymbolicSparseColMat<usize>, Vec<usize>)>,
+    lu: Option<Lu<usize, f64>>,
+    /// The pivoted LBLᵀ's 2×2-pivot subdiagonal, its pivot permutation and its scratch (built on
+    /// the first fallback), sharing the LDLᵀ's symbolic structure and factor values.
+    lblt: Option<Lblt>,
+    /// The two-domain factorization of this topology, where a useful split exists and it was
+    /// asked for ([`LinearSolver::with_domains`]).
+    two: Option<TwoDomainLdlt>,
+    /// Which factorization holds the current factor.
+    factor: Factor,
+    /// Work counters (carried across topologies by the caller via [`LinearSolver::rebuild`]).
+    pub counters: SolverCounters,
+    /// Timings.
+    pub times: SolverTimes,
+}
+
+/// The whole-matrix LDLᵀ of one topology: AMD order, the pattern permuted by it, its symbolic
+/// analysis and factor.
+struct Whole {
     /// The lower triangle in the AMD order, which the LDLᵀ factorizes.
     permuted: SymbolicSparseColMat<usize>,
     /// For each entry of `permuted`, the index of the stored value it holds.
@@ -108,20 +147,6 @@ pub struct LinearSolver {
     l_values: Vec<f64>,
     factor_mem: MemBuffer,
     solve_mem: MemBuffer,
-    lu_symbolic: Option<SymbolicLu<usize>>,
-    /// Full (both triangles) pattern for LU, and for each of its entries the index of the stored
-    /// lower-triangle value it mirrors (built on the first fallback).
-    lu_full: Option<(SymbolicSparseColMat<usize>, Vec<usize>)>,
-    lu: Option<Lu<usize, f64>>,
-    /// The pivoted LBLᵀ's 2×2-pivot subdiagonal, its pivot permutation and its scratch (built on
-    /// the first fallback), sharing the LDLᵀ's symbolic structure and factor values.
-    lblt: Option<Lblt>,
-    /// Which factorization holds the current factor.
-    factor: Factor,
-    /// Work counters (carried across topologies by the caller via [`LinearSolver::rebuild`]).
-    pub counters: SolverCounters,
-    /// Timings.
-    pub times: SolverTimes,
 }
 
 impl LinearSolver {
@@ -130,14 +155,69 @@ impl LinearSolver {
 
     /// Symbolic analysis of a pattern: faer's AMD ordering (with the parameters of its symbolic
     /// Cholesky), the pattern permuted by it, and the symbolic factorization of that.
-    pub fn new(p: &SparsePattern, mut counters: SolverCounters) -> Result<Self, SolveError> {
+    pub fn new(p: &SparsePattern, counters: SolverCounters) -> Result<Self, SolveError> {
+        Self::with_domains(p, counters, false)
+    }
+
+    /// Like [`LinearSolver::new`], and with `split` the two-domain factorization of
+    /// [`crate::domains`] where the system has a useful split: then every factorization is tried
+    /// that way first, on both threads, and redone on the whole matrix if it fails (whose
+    /// symbolic analysis is then made, once).
+    pub fn with_domains(p: &SparsePattern, mut counters: SolverCounters, split: bool) -> Result<Self, SolveError> {
         let t0 = std::time::Instant::now();
-        let backend = |e: faer::sparse::FaerError| SolveError::Backend(format!("{e:?}"));
         let n = p.n;
         let pattern = SymbolicSparseColMat::new_checked(n, n, p.col_ptr.clone(), None, p.row_idx.clone());
+        let two = if split { TwoDomainLdlt::new(p) } else { None };
+        let whole = match two {
+            Some(_) => {
+                // The split's symbolic analysis (both halves) stands for this topology's.
+                counters.symbolic_analyses += 1;
+                None
+            }
+            None => {
+                counters.symbolic_analyses += 1;
+                Some(Whole::new(&pattern)?)
+            }
+        };
+        Ok(Self {
+            pattern,
+            whole,
+            lu_symbolic: None,
+            lu_full: None,
+            lu: None,
+            lblt: None,
+            two,
+            factor: Factor::Ldlt,
+            counters,
+            times: SolverTimes {
+                symbolic: t0.elapsed().as_secs_f64(),
+                ..Default::default()
+            },
+        })
+    }
+
+    /// The whole-matrix LDLᵀ, its symbolic analysis made now if it was not (timed into
+    /// `times.late_symbolic`, counted).
+    fn whole(&mut self) -> Result<&mut Whole, SolveError> {
+        if self.whole.is_none() {
+            let t0 = std::time::Instant::now();
+            self.whole = Some(Whole::new(&self.pattern)?);
+            self.counters.symbolic_analyses += 1;
+            self.times.late_symbolic += t0.elapsed().as_secs_f64();
+        }
+        Ok(self.whole.as_mut().expect("built above"))
+    }
+}
+
+impl Whole {
+    /// faer's AMD ordering (with the parameters of its symbolic Cholesky), the pattern permuted
+    /// by it, and the symbolic factorization of that.
+    fn new(pattern: &SymbolicSparseColMat<usize>) -> Result<Self, SolveError> {
+        let backend = |e: faer::sparse::FaerError| SolveError::Backend(format!("{e:?}"));
+        let n = pattern.nrows();
         let (mut order, mut position) = (vec![0usize; n], vec![0usize; n]);
         {
-            let mut mem = MemBuffer::try_new(amd::order_maybe_unsorted_scratch::<usize>(n, p.row_idx.len()))
+            let mut mem = MemBuffer::try_new(amd::order_maybe_unsorted_scratch::<usize>(n, pattern.row_idx().len()))
                 .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
             amd::order_maybe_unsorted(
                 &mut order,
@@ -148,62 +228,7 @@ impl LinearSolver {
             )
             .map_err(backend)?;
         }
-        // The permuted lower triangle (entry (i, j) of the stored one goes to (position[i],
-        // position[j]), reflected below the diagonal) with its gather map, and its transpose (the
-        // upper triangle, which faer's symbolic analysis reads without an ordering). Counting
-        // sorts: entries by permuted column, rows sorted within each column.
-        let nnz = p.row_idx.len();
-        let permuted_of = |k: usize, j: usize| {
-            let (a, b) = (position[p.row_idx[k]], position[j]);
-            if a >= b {
-                (a, b)
-            } else {
-                (b, a)
-            }
-        };
-        let mut col_ptr = vec![0usize; n + 1];
-        for j in 0..n {
-            for k in p.col_ptr[j]..p.col_ptr[j + 1] {
-                col_ptr[permuted_of(k, j).1 + 1] += 1;
-            }
-        }
-        for c in 0..n {
-            col_ptr[c + 1] += col_ptr[c];
-        }
-        let mut next = col_ptr.clone();
-        let mut entries = vec![(0usize, 0usize); nnz];
-        for j in 0..n {
-            for k in p.col_ptr[j]..p.col_ptr[j + 1] {
-                let (row, col) = permuted_of(k, j);
-                entries[next[col]] = (row, k);
-                next[col] += 1;
-            }
-        }
-        for c in 0..n {
-            entries[col_ptr[c]..col_ptr[c + 1]].sort_unstable();
-        }
-        let row_idx: Vec<usize> = entries.iter().map(|e| e.0).collect();
-        let gather: Vec<usize> = entries.iter().map(|e| e.1).collect();
-        drop(entries);
-        // Transpose: column c of the upper triangle holds the columns of row c of the lower one,
-        // in increasing order when the lower triangle is walked column by column.
-        let mut up_ptr = vec![0usize; n + 1];
-        for &r in &row_idx {
-            up_ptr[r + 1] += 1;
-        }
-        for c in 0..n {
-            up_ptr[c + 1] += up_ptr[c];
-        }
-        let mut up_next = up_ptr.clone();
-        let mut up_rows = vec![0usize; nnz];
-        for c in 0..n {
-            for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
-                up_rows[up_next[r]] = c;
-                up_next[r] += 1;
-            }
-        }
-        let permuted = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-        let upper = SymbolicSparseColMat::new_checked(n, n, up_ptr, None, up_rows);
+        let (permuted, upper, gather) = permuted_triangles(pattern.col_ptr(), pattern.row_idx(), n, &position);
         let symbolic = factorize_symbolic_cholesky(
             upper.as_ref(),
             Side::Upper,
@@ -211,7 +236,6 @@ impl LinearSolver {
             CholeskySymbolicParams::default(),
         )
         .map_err(backend)?;
-        counters.symbolic_analyses += 1;
         let l_values = vec![0.0; symbolic.len_val()];
         let factor_mem =
             MemBuffer::try_new(symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()))
@@ -220,7 +244,6 @@ impl LinearSolver {
             .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         let permuted_values = vec![0.0; gather.len()];
         Ok(Self {
-            pattern,
             permuted,
             gather,
             permuted_values,
@@ -230,17 +253,86 @@ impl LinearSolver {
             l_values,
             factor_mem,
             solve_mem,
-            lu_symbolic: None,
-            lu_full: None,
-            lu: None,
-            lblt: None,
-            factor: Factor::Ldlt,
-            counters,
-            times: SolverTimes {
-                symbolic: t0.elapsed().as_secs_f64(),
-                ..Default::default()
-            },
         })
+    }
+}
+
+/// The lower triangle of the principal submatrix on the dofs d with `position[d] != usize::MAX`,
+/// in the order `position` (entry (i, j) of the stored lower triangle `col_ptr`/`row_idx` goes to
+/// (position[i], position[j]), reflected below the diagonal), with, per entry, the index of the
+/// stored value it takes; and its transpose, the upper triangle, which faer's symbolic analysis
+/// reads without an ordering. Counting sorts: entries by permuted column, rows sorted within
+/// each column; `m` is the count of positioned dofs.
+pub(crate) fn permuted_triangles(
+    col_ptr: &[usize],
+    row_idx: &[usize],
+    m: usize,
+    position: &[usize],
+) -> (SymbolicSparseColMat<usize>, SymbolicSparseColMat<usize>, Vec<usize>) {
+    let entry = |k: usize, j: usize| -> Option<(usize, usize)> {
+        let (a, b) = (position[row_idx[k]], position[j]);
+        if a == usize::MAX || b == usize::MAX {
+            return None;
+        }
+        Some(if a >= b { (a, b) } else { (b, a) })
+    };
+    let n = col_ptr.len() - 1;
+    let mut ptr = vec![0usize; m + 1];
+    for j in 0..n {
+        for k in col_ptr[j]..col_ptr[j + 1] {
+            if let Some((_, c)) = entry(k, j) {
+                ptr[c + 1] += 1;
+            }
+        }
+    }
+    for c in 0..m {
+        ptr[c + 1] += ptr[c];
+    }
+    let mut next = ptr.clone();
+    let mut entries = vec![(0usize, 0usize); ptr[m]];
+    for j in 0..n {
+        for k in col_ptr[j]..col_ptr[j + 1] {
+            if let Some((r, c)) = entry(k, j) {
+                entries[next[c]] = (r, k);
+                next[c] += 1;
+            }
+        }
+    }
+    for c in 0..m {
+        entries[ptr[c]..ptr[c + 1]].sort_unstable();
+    }
+    let rows: Vec<usize> = entries.iter().map(|e| e.0).collect();
+    let gather: Vec<usize> = entries.iter().map(|e| e.1).collect();
+    drop(entries);
+    // Transpose: column c of the upper triangle holds the columns of row c of the lower one, in
+    // increasing order when the lower triangle is walked column by column.
+    let mut up_ptr = vec![0usize; m + 1];
+    for &r in &rows {
+        up_ptr[r + 1] += 1;
+    }
+    for c in 0..m {
+        up_ptr[c + 1] += up_ptr[c];
+    }
+    let mut up_next = up_ptr.clone();
+    let mut up_rows = vec![0usize; rows.len()];
+    for c in 0..m {
+        for &r in &rows[ptr[c]..ptr[c + 1]] {
+            up_rows[up_next[r]] = c;
+            up_next[r] += 1;
+        }
+    }
+    (
+        SymbolicSparseColMat::new_checked(m, m, ptr, None, rows),
+        SymbolicSparseColMat::new_checked(m, m, up_ptr, None, up_rows),
+        gather,
+    )
+}
+
+impl LinearSolver {
+    /// Whether factorizations go through two domains ([`LinearSolver::with_domains`]); the
+    /// separator's and the two domains' dof counts.
+    pub fn split(&self) -> Option<(usize, [usize; 2])> {
+        self.two.as_ref().map(|t| (t.separator_len(), t.domain_lens()))
     }
 
     /// Order of the system.
@@ -251,29 +343,48 @@ impl LinearSolver {
     /// Numeric factorization of `values` (in pattern order). Falls back to LU on a zero pivot.
     pub fn factorize(&mut self, values: &[f64]) -> Result<(), SolveError> {
         let t0 = std::time::Instant::now();
+        if let Some(two) = self.two.as_mut() {
+            self.counters.numeric_factorizations += 1;
+            if two.factorize(values).is_ok() {
+                self.counters.two_domain_factorizations += 1;
+                self.factor = Factor::TwoDomain;
+                self.times.numeric = t0.elapsed().as_secs_f64();
+                return Ok(());
+            }
+            self.counters.numeric_factorizations -= 1;
+            self.counters.two_domain_fallbacks += 1;
+        }
+        self.factorize_whole(values)?;
+        self.times.numeric = t0.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Numeric LDLᵀ of the whole matrix (LBLᵀ on a zero pivot).
+    fn factorize_whole(&mut self, values: &[f64]) -> Result<(), SolveError> {
+        self.whole()?;
+        let w = self.whole.as_mut().expect("built above");
         // The gather into the permuted order, on all threads of the compute pool (a copy).
-        let gather = &self.gather;
-        crate::assembly::for_each_thread_range(&mut self.permuted_values, &[], |start, out| {
+        let gather = &w.gather;
+        crate::assembly::for_each_thread_range(&mut w.permuted_values, &[], |start, out| {
             for (v, &k) in out.iter_mut().zip(&gather[start..]) {
                 *v = values[k];
             }
         });
-        let a = SparseColMatRef::new(self.permuted.as_ref(), &self.permuted_values);
-        self.counters.numeric_factorizations += 1;
-        let res = self.symbolic.factorize_numeric_ldlt::<f64>(
-            &mut self.l_values,
+        let a = SparseColMatRef::new(w.permuted.as_ref(), &w.permuted_values);
+        let res = w.symbolic.factorize_numeric_ldlt::<f64>(
+            &mut w.l_values,
             a,
             Side::Lower,
             LdltRegularization::default(),
             Par::Seq,
-            MemStack::new(&mut self.factor_mem),
+            MemStack::new(&mut w.factor_mem),
             Default::default(),
         );
+        self.counters.numeric_factorizations += 1;
         self.factor = Factor::Ldlt;
         if res.is_err() {
             self.factorize_lblt()?;
         }
-        self.times.numeric = t0.elapsed().as_secs_f64();
         Ok(())
     }
 
@@ -309,8 +420,10 @@ impl LinearSolver {
     /// than it (LU needs about three times as much at 84 k dofs).
     fn factorize_lblt(&mut self) -> Result<(), SolveError> {
         let n = self.n();
+        self.whole()?;
+        let w = self.whole.as_mut().expect("built above");
         if self.lblt.is_none() {
-            let req = self
+            let req = w
                 .symbolic
                 .factorize_numeric_intranode_lblt_scratch::<f64>(Par::Seq, Default::default());
             self.lblt = Some(Lblt {
@@ -321,9 +434,9 @@ impl LinearSolver {
             });
         }
         let b = self.lblt.as_mut().expect("set above");
-        let a = SparseColMatRef::new(self.permuted.as_ref(), &self.permuted_values);
-        self.symbolic.factorize_numeric_intranode_lblt::<f64>(
-            &mut self.l_values,
+        let a = SparseColMatRef::new(w.permuted.as_ref(), &w.permuted_values);
+        w.symbolic.factorize_numeric_intranode_lblt::<f64>(
+            &mut w.l_values,
             &mut b.subdiag,
             &mut b.forward,
             &mut b.inverse,
@@ -364,6 +477,14 @@ impl LinearSolver {
         let b = x.to_vec();
         self.solve_raw(x);
         let mut ok = self.acceptable(values, &b, x);
+        // An inaccurate two-domain solution: the whole matrix, from its LDLᵀ on.
+        if !ok && self.factor == Factor::TwoDomain {
+            self.counters.two_domain_fallbacks += 1;
+            self.factorize_whole(values)?;
+            x.copy_from_slice(&b);
+            self.solve_raw(x);
+            ok = self.acceptable(values, &b, x);
+        }
         // An inaccurate solution goes to the pivoted LBLᵀ, then to LU.
         if !ok && self.factor == Factor::Ldlt {
             self.factorize_lblt()?;
@@ -386,30 +507,35 @@ impl LinearSolver {
 
     fn solve_raw(&mut self, x: &mut [f64]) {
         let n = x.len();
+        if self.factor == Factor::TwoDomain {
+            self.two.as_mut().expect("two-domain factor").solve(x);
+            return;
+        }
         if self.factor == Factor::Lu {
             let mat = MatMut::from_column_major_slice_mut(x, n, 1);
             self.lu.as_ref().expect("LU factorized").solve_in_place(mat);
             return;
         }
+        let w = self.whole.as_mut().expect("an LDLt or LBLt factor of the whole matrix");
         // In the AMD order, solved, and back (the permutation faer's ordered solve applies).
-        for (xp, &d) in self.permuted_rhs.iter_mut().zip(&self.order) {
+        for (xp, &d) in w.permuted_rhs.iter_mut().zip(&w.order) {
             *xp = x[d];
         }
-        let rhs = MatMut::from_column_major_slice_mut(&mut self.permuted_rhs, n, 1);
-        let stack = MemStack::new(&mut self.solve_mem);
+        let rhs = MatMut::from_column_major_slice_mut(&mut w.permuted_rhs, n, 1);
+        let stack = MemStack::new(&mut w.solve_mem);
         match (self.factor, &self.lblt) {
             (Factor::Lblt, Some(b)) => {
                 let perm = PermRef::new_checked(&b.forward, &b.inverse, n);
-                IntranodeLbltRef::new(&self.symbolic, &self.l_values, &b.subdiag, perm).solve_in_place_with_conj(
+                IntranodeLbltRef::new(&w.symbolic, &w.l_values, &b.subdiag, perm).solve_in_place_with_conj(
                     Conj::No,
                     rhs,
                     Par::Seq,
                     stack,
                 )
             }
-            _ => LdltRef::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(Conj::No, rhs, Par::Seq, stack),
+            _ => LdltRef::new(&w.symbolic, &w.l_values).solve_in_place_with_conj(Conj::No, rhs, Par::Seq, stack),
         }
-        for (&xp, &d) in self.permuted_rhs.iter().zip(&self.order) {
+        for (&xp, &d) in w.permuted_rhs.iter().zip(&w.order) {
             x[d] = xp;
         }
     }
@@ -524,7 +650,10 @@ mod tests {
         .unwrap();
         use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
         assert!(matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_)));
-        assert!(matches!(s.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_)));
+        assert!(matches!(
+            s.whole.as_ref().unwrap().symbolic.raw(),
+            SymbolicCholeskyRaw::Supernodal(_)
+        ));
         let mut l = vec![0.0; symbolic.len_val()];
         let mut mem = MemBuffer::new(symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()));
         symbolic
@@ -546,9 +675,10 @@ mod tests {
             Par::Seq,
             MemStack::new(&mut mem),
         );
-        assert_eq!(l.len(), s.l_values.len());
+        let whole = s.whole.as_ref().unwrap();
+        assert_eq!(l.len(), whole.l_values.len());
         assert!(
-            l.iter().zip(&s.l_values).all(|(a, b)| a.to_bits() == b.to_bits()),
+            l.iter().zip(&whole.l_values).all(|(a, b)| a.to_bits() == b.to_bits()),
             "factors differ"
         );
         assert!(
@@ -570,7 +700,7 @@ mod tests {
         let n = p.n;
         let regular = vals.clone();
         let mut s = LinearSolver::new(&p, SolverCounters::default()).unwrap();
-        let first = s.order[0];
+        let first = s.whole.as_ref().unwrap().order[0];
         vals[p.find(first, first).unwrap()] = 0.0;
         s.factorize(&vals).unwrap();
         assert_eq!(s.factor, Factor::Lblt);
@@ -593,6 +723,48 @@ mod tests {
         let r = residual(&regular, &x);
         assert!(r < 1e-12, "LDLt residual {r:e}");
         assert_eq!(s.counters.lblt_fallbacks, 1);
+    }
+
+    /// Reference: the residual ‖b − A x‖/‖b‖ < 1e-12. A two-domain solver ([`crate::domains`]) whose
+    /// first half meets a zero pivot (the first dof it eliminates given a zero diagonal) redoes
+    /// the factorization on the whole matrix (its symbolic analysis made then, once, a second
+    /// one of the topology after the split's), and the
+    /// next regular matrix is factorized as two domains again.
+    #[test]
+    fn two_domain_zero_pivot_falls_back_to_the_whole_matrix() {
+        let (p, mut vals) = quad_grid_matrix(8.0, 0.3);
+        let n = p.n;
+        let regular = vals.clone();
+        let mut s = LinearSolver::with_domains(&p, SolverCounters::default(), true).unwrap();
+        assert!(s.split().is_some() && s.whole.is_none());
+        assert_eq!(s.counters.symbolic_analyses, 1);
+        let first = s.two.as_ref().unwrap().first_pivot(0);
+        vals[p.find(first, first).unwrap()] = 0.0;
+        s.factorize(&vals).unwrap();
+        assert_ne!(s.factor, Factor::TwoDomain);
+        assert_eq!(s.counters.two_domain_fallbacks, 1);
+        assert_eq!(s.counters.symbolic_analyses, 2);
+        assert!(s.times.late_symbolic > 0.0);
+        let b: Vec<f64> = (0..n).map(|i| ((i * 37) % 13) as f64 - 6.0).collect();
+        let residual = |vals: &[f64], x: &[f64]| {
+            let mut ax = vec![0.0; n];
+            crate::assembly::lower_symmetric_mul_add(&p.col_ptr, &p.row_idx, vals, x, &mut ax);
+            let r: f64 = ax.iter().zip(&b).map(|(a, c)| (c - a) * (c - a)).sum::<f64>().sqrt();
+            r / b.iter().map(|c| c * c).sum::<f64>().sqrt()
+        };
+        let mut x = b.clone();
+        s.solve(&vals, &mut x).unwrap();
+        let r = residual(&vals, &x);
+        assert!(r < 1e-12, "whole-matrix residual {r:e}");
+        s.factorize(&regular).unwrap();
+        assert_eq!(s.factor, Factor::TwoDomain);
+        let mut x = b.clone();
+        s.solve(&regular, &mut x).unwrap();
+        let r = residual(&regular, &x);
+        assert!(r < 1e-12, "two-domain residual {r:e}");
+        assert_eq!(s.counters.two_domain_factorizations, 1);
+        assert_eq!(s.counters.numeric_factorizations, 2);
+        assert_eq!((s.counters.two_domain_fallbacks, s.counters.symbolic_analyses), (1, 2));
     }
 
     /// Reference: A = [[0, 1, 0], [1, 0, 0], [0, 0, 2]] is regular but has no unpivoted LDLᵀ

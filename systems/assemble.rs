@@ -31,6 +31,7 @@ pub fn rebuild_pattern(
         Option<&CohesiveSegment>,
     )>,
     cut: Query<&PlyElement>,
+    case: Res<crate::resources::Case>,
 ) {
     if sys.built_for == dofs.topology {
         return;
@@ -82,7 +83,7 @@ pub fn rebuild_pattern(
     sys.pattern_builds += 1;
     timers.pattern += t0.elapsed().as_secs_f64();
     let counters = sys.solver.as_ref().map(|s| s.counters).unwrap_or(sys.counters);
-    match LinearSolver::new(&sys.pattern, counters) {
+    match LinearSolver::with_domains(&sys.pattern, counters, case.0.solver.two_domains) {
         Ok(s) => {
             timers.symbolic += s.times.symbolic;
             sys.solver = Some(s);

@@ -838,8 +838,11 @@ fn solve_again(world: &mut World, b: &mut [f64]) -> Result<(), String> {
     let sys = &mut *sys;
     let solver = sys.solver.as_mut().ok_or("no symbolic factorization")?;
     solver.solve(&sys.values, b).map_err(|e| e.to_string())?;
-    let sol = solver.times.solve;
-    world.resource_mut::<StageTimers>().solve += sol;
+    let (sol, late) = (solver.times.solve, std::mem::take(&mut solver.times.late_symbolic));
+    sys.counters = solver.counters;
+    let mut timers = world.resource_mut::<StageTimers>();
+    timers.solve += sol;
+    timers.symbolic += late;
     Ok(())
 }
 
@@ -873,9 +876,11 @@ fn factorize_tangent(world: &mut World) -> Result<(), String> {
     }
     let solver = sys.solver.as_mut().ok_or("no symbolic factorization")?;
     solver.factorize(&sys.values).map_err(|e| e.to_string())?;
-    let num = solver.times.numeric;
+    let (num, late) = (solver.times.numeric, std::mem::take(&mut solver.times.late_symbolic));
     sys.counters = solver.counters;
-    world.resource_mut::<StageTimers>().numeric += num;
+    let mut timers = world.resource_mut::<StageTimers>();
+    timers.numeric += num;
+    timers.symbolic += late;
     Ok(())
 }
 

@@ -8,7 +8,9 @@
 //! `wall_time_s` column is removed (floats are written in shortest round-trip form, so this is a
 //! bit-for-bit comparison of every measure), and `summary.json` must agree on every field except
 //! wall times, stage timers, the thread count, the memory peak and the restart files written
-//! (their number follows the wall clock, `--checkpoint-interval`). Tolerance: exact.
+//! (their number follows the wall clock, `--checkpoint-interval`). Tolerance: exact. The
+//! baseline is large enough for the two-domain factorization (`solver.two_domains`), whose
+//! halves run in parallel on two threads and in turn on one: it is asserted to act.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -96,6 +98,10 @@ fn one_and_two_threads_give_identical_histories() {
         let text = std::fs::read_to_string(d.join("summary.json")).unwrap();
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert_eq!(v["threads"], serde_json::json!(n), "the run did not use {n} threads");
+        // The baseline's 24 k dofs are factorized as two domains (src/domains.rs), one per
+        // thread on two, one after the other on one: that path is under test here too.
+        let split = v["two_domain_factorizations"].as_u64().unwrap_or(0);
+        assert!(split > 0, "no two-domain factorization with {n} threads");
     }
     let (h1, rows1) = history_without_wall_time(&d1);
     let (h2, rows2) = history_without_wall_time(&d2);
