@@ -44,6 +44,13 @@ fn case(cascade: Option<f64>) -> CaseConfig {
     let p = afem::source_root().join("assets/verification/dnt_short.toml");
     let mut c = CaseConfig::load(&p).expect("case loads");
     c.solver.cascade_tolerance = cascade;
+    // The whole-matrix LDLᵀ, on whose path the references above were measured. The two-domain
+    // factorization (`solver.two_domains`) takes another path at rounding level, on which this
+    // case's drop runs over two increments (9 ruptures at 159.2 MPa in increment 32, the drop to
+    // 69.4 MPa in increment 33; measured on build cf8bc8c): the cascade tolerance then acts before
+    // the last increment, and the premise of `assert_same_drop` (everything before the last
+    // increment is untouched by it) does not hold there.
+    c.solver.two_domains = false;
     c
 }
 
