@@ -585,9 +585,10 @@ pub struct SolverConfig {
     pub secant_factor_reuse: usize,
     /// Factorize the tangent as two domains and a separator, one domain per thread
     /// (`src/domains.rs`), where the system has at least 4 000 dofs and a balanced split; a
-    /// factorization that fails that way is redone on the whole matrix. `false`: always the whole
-    /// matrix (one thread). Default true.
-    #[serde(default = "default_true")]
+    /// factorization that fails that way is redone on the whole matrix. `false` (default): the
+    /// whole matrix, on one thread. The split's solutions differ in their last bits, and the
+    /// path through the model follows them (README, "Performance").
+    #[serde(default)]
     pub two_domains: bool,
 }
 
@@ -640,7 +641,7 @@ impl Default for SolverConfig {
             secant_scale: default_secant_scale(),
             secant_extrapolation: default_extrapolation(),
             secant_factor_reuse: default_secant_factor_reuse(),
-            two_domains: true,
+            two_domains: false,
             stall_tolerance: None,
             cascade_tolerance: None,
             viscosity: 0.0,

@@ -9,8 +9,8 @@
 //! bit-for-bit comparison of every measure), and `summary.json` must agree on every field except
 //! wall times, stage timers, the thread count, the memory peak and the restart files written
 //! (their number follows the wall clock, `--checkpoint-interval`). Tolerance: exact. The
-//! baseline is large enough for the two-domain factorization (`solver.two_domains`), whose
-//! halves run in parallel on two threads and in turn on one: it is asserted to act.
+//! baseline is large enough for the two-domain factorization (`solver.two_domains`, switched on
+//! here), whose halves run in parallel on two threads and in turn on one: it is asserted to act.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -32,6 +32,8 @@ fn run(threads: usize) -> PathBuf {
             dir.to_str().unwrap(),
             "--threads",
             &threads.to_string(),
+            "--set",
+            "solver.two_domains=true",
             "--increments",
             "4",
             "--max-displacement",
@@ -98,7 +100,8 @@ fn one_and_two_threads_give_identical_histories() {
         let text = std::fs::read_to_string(d.join("summary.json")).unwrap();
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert_eq!(v["threads"], serde_json::json!(n), "the run did not use {n} threads");
-        // The baseline's 24 k dofs are factorized as two domains (src/domains.rs), one per
+        // The baseline's 24 k dofs are factorized as two domains (`--set solver.two_domains=true`,
+        // src/domains.rs), one per
         // thread on two, one after the other on one: that path is under test here too.
         let split = v["two_domain_factorizations"].as_u64().unwrap_or(0);
         assert!(split > 0, "no two-domain factorization with {n} threads");
