@@ -44,7 +44,6 @@
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::solvers::{PartialPivLu, Solve};
-use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
 };
@@ -52,7 +51,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Accum, Mat, MatMut, Par, Side};
 
 use crate::assembly::SparsePattern;
-use crate::solver::permuted_triangles;
+use crate::solver::{amd_order, permuted_triangles};
 
 /// Smallest system split into two domains (dofs).
 pub const MIN_DOFS: usize = 4000;
@@ -314,16 +313,7 @@ fn build_half(p: &SparsePattern, part: &[u8], h: u8, separator: &[usize]) -> Opt
         position[d] = k;
     }
     let (h_lower, _, _) = permuted_triangles(&p.col_ptr, &p.row_idx, nh, &position);
-    let (mut order, mut inverse) = (vec![0usize; nh], vec![0usize; nh]);
-    let mut mem = MemBuffer::try_new(amd::order_maybe_unsorted_scratch::<usize>(nh, h_lower.row_idx().len())).ok()?;
-    amd::order_maybe_unsorted(
-        &mut order,
-        &mut inverse,
-        h_lower.as_ref(),
-        CholeskySymbolicParams::default().amd_params,
-        MemStack::new(&mut mem),
-    )
-    .ok()?;
+    let (order, _) = amd_order(&h_lower).ok()?;
     drop(h_lower);
     let mut dof: Vec<usize> = order.iter().map(|&k| own[k]).collect();
     dof.extend_from_slice(separator);

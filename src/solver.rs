@@ -215,19 +215,7 @@ impl Whole {
     fn new(pattern: &SymbolicSparseColMat<usize>) -> Result<Self, SolveError> {
         let backend = |e: faer::sparse::FaerError| SolveError::Backend(format!("{e:?}"));
         let n = pattern.nrows();
-        let (mut order, mut position) = (vec![0usize; n], vec![0usize; n]);
-        {
-            let mut mem = MemBuffer::try_new(amd::order_maybe_unsorted_scratch::<usize>(n, pattern.row_idx().len()))
-                .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
-            amd::order_maybe_unsorted(
-                &mut order,
-                &mut position,
-                pattern.as_ref(),
-                CholeskySymbolicParams::default().amd_params,
-                MemStack::new(&mut mem),
-            )
-            .map_err(backend)?;
-        }
+        let (order, position) = amd_order(pattern)?;
         let (permuted, upper, gather) = permuted_triangles(pattern.col_ptr(), pattern.row_idx(), n, &position);
         let symbolic = factorize_symbolic_cholesky(
             upper.as_ref(),
@@ -255,6 +243,25 @@ impl Whole {
             solve_mem,
         })
     }
+}
+
+/// faer's AMD ordering of a symmetric pattern (either triangle), with the parameters of its
+/// symbolic Cholesky: `order[i]` is the dof at position i, `position[d]` the position of dof d.
+pub(crate) fn amd_order(pattern: &SymbolicSparseColMat<usize>) -> Result<(Vec<usize>, Vec<usize>), SolveError> {
+    let backend = |e: String| SolveError::Backend(e);
+    let n = pattern.nrows();
+    let (mut order, mut position) = (vec![0usize; n], vec![0usize; n]);
+    let mut mem = MemBuffer::try_new(amd::order_maybe_unsorted_scratch::<usize>(n, pattern.row_idx().len()))
+        .map_err(|e| backend(format!("{e:?}")))?;
+    amd::order_maybe_unsorted(
+        &mut order,
+        &mut position,
+        pattern.as_ref(),
+        CholeskySymbolicParams::default().amd_params,
+        MemStack::new(&mut mem),
+    )
+    .map_err(|e| backend(format!("{e:?}")))?;
+    Ok((order, position))
 }
 
 /// The lower triangle of the principal submatrix on the dofs d with `position[d] != usize::MAX`,
