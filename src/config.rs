@@ -590,6 +590,15 @@ pub struct SolverConfig {
     /// path through the model follows them (README, "Performance").
     #[serde(default)]
     pub two_domains: bool,
+    /// Judge the energy criterion at the iterate itself: when an iterate meets the residual
+    /// tolerance but the energy of the correction that led to it, |δu_{k−1}·r_{k−1}|, is still
+    /// above `energy_tolerance`, the energy of the next correction, |δu_k·r_k| with δu_k solved
+    /// with the last factor (one triangular solve, no assembly or factorization), decides
+    /// instead. `false` (default): the lagged energy alone, which in quadratic convergence costs
+    /// one more iteration per Newton phase. The converged states meet the same tolerances, but
+    /// the path through the model moves with them (README, "Performance").
+    #[serde(default)]
+    pub energy_lookahead: bool,
 }
 
 fn default_secant_factor_reuse() -> usize {
@@ -642,6 +651,7 @@ impl Default for SolverConfig {
             secant_extrapolation: default_extrapolation(),
             secant_factor_reuse: default_secant_factor_reuse(),
             two_domains: false,
+            energy_lookahead: false,
             stall_tolerance: None,
             cascade_tolerance: None,
             viscosity: 0.0,

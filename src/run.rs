@@ -159,6 +159,11 @@ pub struct Summary {
     pub drag_retries: usize,
     /// Secant-phase Newton steps solved with a reused factorization (`solver.secant_factor_reuse`).
     pub chord_steps: usize,
+    /// Iterates whose energy criterion was judged by the look-ahead solve
+    /// (`solver.energy_lookahead`; counted from the process's start, so after `afem resume`
+    /// from the restart).
+    #[serde(default)]
+    pub energy_lookaheads: usize,
     /// Relaxation steps at fixed U taken (`solver.relaxation_steps`).
     pub relaxation_steps: usize,
     /// Rupture steps taken (viscous ΔU_min steps through a fibre-rupture cascade).
@@ -293,6 +298,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         cycle_iterations_saved: world.resource::<crate::systems::solve::CycleSavings>().iterations,
         secant_extrapolations: world.resource::<crate::systems::solve::SecantExtrapolations>().0,
         chord_steps: world.resource::<crate::systems::solve::ChordSteps>().0,
+        energy_lookaheads: world.resource::<crate::systems::solve::EnergyLookaheads>().0,
         runaway_iterates: world.resource::<crate::systems::solve::RunawayIterates>().0,
         drag_retries: world.resource::<crate::systems::solve::DragRetries>().0,
         relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,

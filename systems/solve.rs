@@ -83,6 +83,12 @@ pub struct DragRetries(pub usize);
 #[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct ChordSteps(pub usize);
 
+/// Energy look-aheads (`solver.energy_lookahead`): iterates that met the residual tolerance
+/// with the lagged energy above its tolerance, whose next correction was solved with the last
+/// factor to judge the energy there, over the run, all attempts.
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct EnergyLookaheads(pub usize);
+
 /// The run-level ledgers of the Newton phases, one resource each, taken together: the residual
 /// scale, the best iterate, and the counters of stalls, cycles, extrapolations, runaways, drag
 /// retries and chord steps. Both places that keep what an attempt changes besides the model
@@ -110,6 +116,10 @@ pub struct SolveLedgers {
     pub drag_retries: DragRetries,
     /// [`ChordSteps`].
     pub chords: ChordSteps,
+    /// [`EnergyLookaheads`]. Not in the restart file (its format stays 2): a resumed run
+    /// counts them from its restart.
+    #[serde(skip)]
+    pub lookaheads: EnergyLookaheads,
 }
 
 impl SolveLedgers {
@@ -125,6 +135,7 @@ impl SolveLedgers {
             retry_drag: *world.resource::<RunawayRetryDrag>(),
             drag_retries: *world.resource::<DragRetries>(),
             chords: *world.resource::<ChordSteps>(),
+            lookaheads: *world.resource::<EnergyLookaheads>(),
         }
     }
 
@@ -139,6 +150,7 @@ impl SolveLedgers {
         world.insert_resource(self.retry_drag);
         world.insert_resource(self.drag_retries);
         world.insert_resource(self.chords);
+        world.insert_resource(self.lookaheads);
     }
 }
 
@@ -1351,7 +1363,26 @@ fn newton_iterations(
                  loading interface pts {li} segment pts {ls}; failed segment pts in contact {contact}"
             );
         }
-        let energy_ok = energy0 == 0.0 || last_energy <= s.energy_tolerance * energy0;
+        let mut energy_ok = energy0 == 0.0 || last_energy <= s.energy_tolerance * energy0;
+        // The look-ahead (`solver.energy_lookahead`): the energy of the next correction, solved
+        // with the phase's last factor. Kept for the next step when that is a chord step with
+        // the same factor.
+        let mut lookahead: Option<Vec<f64>> = None;
+        if !energy_ok && s.energy_lookahead && arc.is_none() && iters >= 1 && rel <= s.residual_tolerance {
+            let mut b: Vec<f64> = r.iter().map(|x| -x).collect();
+            if solve_again(world, &mut b).is_ok() {
+                let e = dot(&b, &r).abs();
+                world.resource_mut::<EnergyLookaheads>().0 += 1;
+                if debug_newton() {
+                    eprintln!(
+                        "energy look-ahead {e:.3e} against {:.3e} (lagged {last_energy:.3e})",
+                        s.energy_tolerance * energy0
+                    );
+                }
+                energy_ok = e <= s.energy_tolerance * energy0;
+                lookahead = Some(b);
+            }
+        }
         if rel <= s.residual_tolerance && energy_ok && constraint_ok {
             let mut lr = world.resource_mut::<LastResidual>();
             lr.1 = lr.1.max(fref);
@@ -1391,7 +1422,11 @@ fn newton_iterations(
                 ),
             ));
         }
-        let mut b: Vec<f64> = r.iter().map(|x| -x).collect();
+        let reuse = chord_planned && arc.is_none() && lookahead.is_some();
+        let mut b: Vec<f64> = match lookahead {
+            Some(b) if reuse => b,
+            _ => r.iter().map(|x| -x).collect(),
+        };
         let mut du_load = 0.0;
         // A chord step in a secant phase (`solver.secant_factor_reuse`) solves with the factor of
         // the phase's last factorization (a phase factorizes at its first solve); under
@@ -1409,7 +1444,7 @@ fn newton_iterations(
                 BorderedStep::Corrector
             };
             du_load = bordered_step(world, &c, &mut b, mode, chord_planned).map_err(|m| (iters, m))?;
-        } else {
+        } else if !reuse {
             solve_step(world, &mut b, chord_planned).map_err(|m| (iters, m))?;
         }
         if chord_planned {
