@@ -24,6 +24,8 @@
 //! (measured at commit time: 776 against 837 iterations, 502 against 563 factorizations, 61
 //! look-aheads, the reactions within 6.8e-14).
 
+mod common;
+
 use afem::components::CutElement;
 use afem::config::CaseConfig;
 use afem::resources::History;
@@ -72,27 +74,14 @@ fn the_lookahead_reaches_the_same_equilibria_in_fewer_iterations() {
     let cuts = |o: &mut RunOutcome| o.world.query::<&CutElement>().iter(&o.world).count();
     assert_eq!(cuts(&mut lagged), cuts(&mut ahead));
     let (hl, ha) = (lagged.world.resource::<History>(), ahead.world.resource::<History>());
-    assert_eq!(hl.rows.len(), ha.rows.len());
-    let mut worst: f64 = 0.0;
-    for (a, b) in hl.rows.iter().zip(&ha.rows) {
-        assert_eq!(a.applied_displacement_mm.to_bits(), b.applied_displacement_mm.to_bits());
-        for r in [a, b] {
-            assert!(
-                r.relative_residual <= 1e-6,
-                "δ {:.4} mm: relative residual {:e}",
-                r.applied_displacement_mm,
-                r.relative_residual
-            );
-        }
-        let d = (a.reaction_force_n - b.reaction_force_n).abs() / a.reaction_force_n.abs().max(1e-12);
-        worst = worst.max(d);
+    for r in hl.rows.iter().chain(&ha.rows) {
         assert!(
-            d <= 1e-6,
-            "δ {:.4} mm: P {} against {} N",
-            a.applied_displacement_mm,
-            a.reaction_force_n,
-            b.reaction_force_n
+            r.relative_residual <= 1e-6,
+            "δ {:.4} mm: relative residual {:e}",
+            r.applied_displacement_mm,
+            r.relative_residual
         );
     }
+    let worst = common::assert_same_reactions(hl, ha, 1e-6);
     println!("largest relative difference of the reaction: {worst:.3e}");
 }

@@ -23,6 +23,8 @@
 //! not accounted for at the end is printed, not asserted (the DCB's known miss, see
 //! `tests/dcb_split.rs`).
 
+mod common;
+
 use afem::components::CutElement;
 use afem::config::CaseConfig;
 use afem::resources::History;
@@ -82,21 +84,7 @@ fn chord_steps_reach_the_same_equilibria() {
     assert!(per_it(s4) < per_it(s1), "{} against {}", per_it(s4), per_it(s1));
     assert_eq!(cut_elements(&mut every), cut_elements(&mut chord));
     let (h1, h4) = (every.world.resource::<History>(), chord.world.resource::<History>());
-    assert_eq!(h1.rows.len(), h4.rows.len());
-    let mut worst: f64 = 0.0;
-    for (a, b) in h1.rows.iter().zip(&h4.rows) {
-        assert_eq!(a.applied_displacement_mm.to_bits(), b.applied_displacement_mm.to_bits());
-        let scale = a.reaction_force_n.abs().max(1e-12);
-        let d = (a.reaction_force_n - b.reaction_force_n).abs() / scale;
-        worst = worst.max(d);
-        assert!(
-            d <= 1e-6,
-            "δ {:.4} mm: P {} against {} N",
-            a.applied_displacement_mm,
-            a.reaction_force_n,
-            b.reaction_force_n
-        );
-    }
+    let worst = common::assert_same_reactions(h1, h4, 1e-6);
     println!("largest relative difference of the reaction: {worst:.3e}");
     for h in [h1, h4] {
         let r = h.rows.last().unwrap();
