@@ -49,6 +49,10 @@ pub struct RunMeasures {
     pub max_energy_error: f64,
     /// Converged increments.
     pub increments: f64,
+    /// Newton iterations over the run (`summary.json`).
+    pub newton_iterations: f64,
+    /// Numeric factorizations over the run (`summary.json`).
+    pub numeric_factorizations: f64,
     /// Wall time (s).
     pub wall_time_s: f64,
     /// `termination`.
@@ -84,6 +88,8 @@ pub fn read_run(dir: &Path) -> Result<RunMeasures, ValidateError> {
         max_fibre_strain_delaminated: num("max_fibre_strain_in_delaminated_zone")?,
         max_energy_error: num("max_energy_balance_error")?,
         increments: num("increments")?,
+        newton_iterations: num("newton_iterations")?,
+        numeric_factorizations: num("numeric_factorizations")?,
         wall_time_s: num("wall_time_s")?,
         termination: text("termination"),
     })
@@ -104,9 +110,9 @@ pub fn markdown(runs: &[RunMeasures]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "| run | le (mm) | peak (MPa) at U (mm) | split > 0.5 mm at (MPa; / peak) | first split element (MPa) | split at the peak (mm) | transverse cracks per mm (open) | delaminated (process zone) at the peak (mm²) | wedge angle | secant / initial | max fibre strain, delaminated zone | energy error | increments | wall time (s) | termination |"
+        "| run | le (mm) | peak (MPa) at U (mm) | split > 0.5 mm at (MPa; / peak) | first split element (MPa) | split at the peak (mm) | transverse cracks per mm (open) | delaminated (process zone) at the peak (mm²) | wedge angle | secant / initial | max fibre strain, delaminated zone | energy error | increments | Newton iterations | factorizations | wall time (s) | termination |"
     );
-    let _ = writeln!(out, "|{}", " --- |".repeat(15));
+    let _ = writeln!(out, "|{}", " --- |".repeat(17));
     for r in runs {
         let frac = if r.peak_mpa > 0.0 {
             r.split_initiation_mpa / r.peak_mpa
@@ -115,7 +121,7 @@ pub fn markdown(runs: &[RunMeasures]) -> String {
         };
         let _ = writeln!(
             out,
-            "| {} | {} | {:.1} at {:.3} | {:.1} ({:.2}) | {:.1} | {:.1} | {:.2} ({:.2}) | {:.1} ({:.1}) | {:.1}° | {:.3} | {:.4} | {:.2} % | {} | {:.0} | {} |",
+            "| {} | {} | {:.1} at {:.3} | {:.1} ({:.2}) | {:.1} | {:.1} | {:.2} ({:.2}) | {:.1} ({:.1}) | {:.1}° | {:.3} | {:.4} | {:.2} % | {} | {} | {} | {:.0} | {} |",
             r.case,
             r.element_size_mm,
             r.peak_mpa,
@@ -133,6 +139,8 @@ pub fn markdown(runs: &[RunMeasures]) -> String {
             r.max_fibre_strain_delaminated,
             100.0 * r.max_energy_error,
             r.increments,
+            r.newton_iterations,
+            r.numeric_factorizations,
             r.wall_time_s,
             r.termination
         );
