@@ -1422,7 +1422,8 @@ fn newton_iterations(
                 ),
             ));
         }
-        let reuse = chord_planned && arc.is_none() && lookahead.is_some();
+        // (A look-ahead is only taken under displacement control, so `reuse` implies no `arc`.)
+        let reuse = chord_planned && lookahead.is_some();
         let mut b: Vec<f64> = match lookahead {
             Some(b) if reuse => b,
             _ => r.iter().map(|x| -x).collect(),

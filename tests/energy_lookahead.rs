@@ -27,16 +27,11 @@
 mod common;
 
 use afem::components::CutElement;
-use afem::config::CaseConfig;
 use afem::resources::History;
 use afem::run::{run_case, RunOptions, RunOutcome};
 
 fn run(lookahead: bool) -> RunOutcome {
-    let path = afem::source_root().join("assets/verification/dcb_split.toml");
-    let mut case = CaseConfig::load(&path).unwrap();
-    case.mesh.element_size = 0.1;
-    case.mesh.nx = Some(120);
-    case.mesh.ny = Some(19);
+    let mut case = common::dcb_case_le01();
     case.solver.energy_lookahead = lookahead;
     let o = run_case(&case, &RunOptions::in_memory(1), |_| {}).unwrap();
     assert!(

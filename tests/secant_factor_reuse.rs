@@ -31,11 +31,7 @@ use afem::resources::History;
 use afem::run::{run_case, RunOptions, RunOutcome};
 
 fn case(reuse: usize) -> CaseConfig {
-    let path = afem::source_root().join("assets/verification/dcb_split.toml");
-    let mut case = CaseConfig::load(&path).unwrap();
-    case.mesh.element_size = 0.1;
-    case.mesh.nx = Some(120);
-    case.mesh.ny = Some(19);
+    let mut case = common::dcb_case_le01();
     case.solver.secant_factor_reuse = reuse;
     case
 }

@@ -2,7 +2,21 @@
 
 use std::path::Path;
 
+use afem::config::CaseConfig;
 use afem::resources::History;
+
+/// The in-plane double cantilever of DESIGN.md 7.6 (`assets/verification/dcb_split.toml`) at
+/// le = 0.1 mm, 120 × 19 elements: the case on which the Newton-loop options are shown to reach
+/// the same equilibria.
+#[allow(dead_code)] // not every test binary that includes this module uses it
+pub fn dcb_case_le01() -> CaseConfig {
+    let path = afem::source_root().join("assets/verification/dcb_split.toml");
+    let mut case = CaseConfig::load(&path).unwrap();
+    case.mesh.element_size = 0.1;
+    case.mesh.nx = Some(120);
+    case.mesh.ny = Some(19);
+    case
+}
 
 /// Two runs through the same load levels that reach the same equilibria to a tolerance: the same
 /// number of increments, the same applied displacement at each (bit for bit), and reactions
