@@ -510,6 +510,12 @@ pub struct SolverConfig {
     /// the external work so far).
     #[serde(default)]
     pub dissipation_step: Option<f64>,
+    /// Largest dissipation step τ under dissipation control (mJ, > 0): τ₀ and every later τ are
+    /// capped here, so that a steady crack is followed in increments of at most this energy (a
+    /// resolution of the load–displacement curve, e.g. 0.2 mJ = GIIc × 0.22 mm² on the cut-ply
+    /// strip). Default: none (τ grows by 1.5 after easy steps, limited only through |ΔU|).
+    #[serde(default)]
+    pub max_dissipation_step: Option<f64>,
     /// Under `path_following = "dissipation"`: the applied displacement U (mm, ≥ 0) from which
     /// dissipation control runs even if no attempt failed (0 = from the start; from an elastic
     /// state each increment then begins with a displacement step). Default: none, the switch
@@ -658,6 +664,7 @@ impl Default for SolverConfig {
             relaxation_steps: 0,
             path_following: PathFollowing::default(),
             dissipation_step: None,
+            max_dissipation_step: None,
             dissipation_from: None,
             max_damage_rounds: default_rounds(),
         }
@@ -1188,6 +1195,9 @@ impl CaseConfig {
         }
         if let Some(t) = self.solver.dissipation_step {
             c.range("solver.dissipation_step", t, 0.0, 1e9, true, false)?;
+        }
+        if let Some(t) = self.solver.max_dissipation_step {
+            c.range("solver.max_dissipation_step", t, 0.0, 1e9, true, false)?;
         }
         if let Some(u) = self.solver.dissipation_from {
             c.range("solver.dissipation_from", u, 0.0, 1e9, false, false)?;

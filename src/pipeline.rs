@@ -268,10 +268,12 @@ pub struct PathFollowingStats {
 }
 
 /// The first dissipation step τ₀ (mJ): `solver.dissipation_step`, else the secant dissipation
-/// ½(P₀ΔU − U₀ΔP) of the last converged increment, at least 1e-3 of the external work so far.
+/// ½(P₀ΔU − U₀ΔP) of the last converged increment, at least 1e-3 of the external work so far;
+/// either at most `solver.max_dissipation_step`.
 fn first_dissipation_step(world: &World, case: &CaseConfig) -> f64 {
+    let cap = case.solver.max_dissipation_step.unwrap_or(f64::INFINITY);
     if let Some(t) = case.solver.dissipation_step {
-        return t;
+        return t.min(cap);
     }
     let rows = &world.resource::<History>().rows;
     let n = rows.len();
@@ -284,7 +286,7 @@ fn first_dissipation_step(world: &World, case: &CaseConfig) -> f64 {
     } else {
         0.0
     };
-    secant.max(1e-3 * w).max(1e-12)
+    secant.max(1e-3 * w).max(1e-12).min(cap)
 }
 
 /// Set by a Ctrl-C handler. The attempt in progress is abandoned at its next Newton iteration
@@ -580,6 +582,9 @@ pub fn run_load_steps_from(
                     };
                     if step.converged(easy, limit) {
                         st.du = (st.du * 1.5).min(du_max);
+                    }
+                    if let Some(cap) = case.solver.max_dissipation_step {
+                        step.tau = step.tau.min(cap);
                     }
                     st.tau = Some(step);
                     st.relax_steps = 0;

@@ -332,6 +332,14 @@ fn solver_tolerances_out_of_range() {
         let out = afem(&["check", case.to_str().unwrap(), "--set", &format!("{field}={value}")]);
         assert_rejected(&format!("check --set {field}={value}"), &out, &[field, value, "(0, 1)"]);
     }
+    // The dissipation-step sizes are positive energies (mJ).
+    for field in ["solver.max_dissipation_step", "solver.dissipation_step"] {
+        let out = afem(&["check", case.to_str().unwrap(), "--set", &format!("{field}=0")]);
+        assert_rejected(&format!("check --set {field}=0"), &out, &[field, "0", "(0, "]);
+        let out = afem(&["check", case.to_str().unwrap(), "--set", &format!("{field}=0.2")]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{field} = 0.2 must be valid:\n{stderr}");
+    }
     for field in ["solver.cascade_tolerance", "solver.stall_tolerance"] {
         let out = afem(&["check", case.to_str().unwrap(), "--set", &format!("{field}=1e-3")]);
         let stderr = String::from_utf8_lossy(&out.stderr);

@@ -37,19 +37,25 @@
 //! releases per unit of new crack area, equals GIIc.
 //!
 //! Tolerances: plateau load within 2 % of N_c on every mesh and 0.2 % on the finest; the largest
-//! deviation of F/width from N_c over the plateau must decrease strictly from mesh to mesh
-//! (h = 0.05, 0.025, 0.0125 mm, i.e. l∞/h = 20, 41, 81); energy ratios within 2 % (and E_zone
-//! within 2 % of its reference on the finest mesh); energy balance
+//! deviation of F/width from N_c over the plateau must decrease from mesh to mesh at least as fast
+//! as the element size (h = 0.4, 0.2, 0.1, 0.05, 0.025, 0.0125 mm, i.e. l∞/h = 2.5 to 81; a
+//! first-order bound, measured about second order); energy ratios within 2 % (and E_zone
+//! within 2 % of its reference on the finest mesh; steady over the plateau, between its first and
+//! last increment, within the larger of 2 % of it and GIIc·h/2 per unit width, the toughness of one
+//! station of integration points, by which the zone's content changes as the tip passes a station:
+//! measured 0.075, 0.008, 0.010, 0.013, 1e-4 and 1e-4 mJ for h = 0.4 … 0.0125 mm); energy balance
 //! |W − U − D|/W ≤ 1 % on every increment; softening-zone length within 5 % of l on the finest mesh,
 //! and the reported `process_zone_area_mm2` equal to it (1e-9 mm²) and within 5 % + h of l on every
 //! plateau increment.
 //! "Plateau" = increments whose delaminated length exceeds 2 mm, well past the zone; the crack tip
 //! stays ≥ 8 mm from the clamped end x = 0 (1/λ = 0.16 mm), so the far field is uniform.
 //!
-//! Element sizes h ≥ 0.1 mm are not used: on this 20 mm strip the displacement-controlled stepper stops
-//! there ("no convergence at the smallest increment") where the cohesive zone completes, because the
-//! discrete equilibrium path snaps back (the reduced tangent turns indefinite as the next point passes
-//! the peak traction) and DESIGN.md 5 defers path following.
+//! Path following. Where the cohesive zone completes (U ≈ 0.52 mm) the discrete equilibrium path
+//! snaps back (the reduced tangent turns indefinite as the next point passes the peak traction),
+//! and plain displacement control stops there on most meshes. The case follows the path (DESIGN.md
+//! 5): from the first failed attempt, dissipation control with at most 0.2 mJ per increment
+//! (`solver.max_dissipation_step`), so that every mesh here reaches U_max with about 40 plateau
+//! increments; every step's τ is checked against that cap.
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
@@ -66,7 +72,7 @@ const T: f64 = 0.127;
 /// Delaminated length beyond which the propagation is taken as steady (mm).
 const PLATEAU_FROM: f64 = 2.0;
 /// Meshes along x (h = 20/nx mm), coarsest first.
-const MESHES: [usize; 3] = [400, 800, 1600];
+const MESHES: [usize; 6] = [50, 100, 200, 400, 800, 1600];
 
 fn case_path() -> PathBuf {
     afem::source_root().join("assets/verification/cut_ply_delamination.toml")
@@ -148,6 +154,9 @@ struct MeshRun {
     zone_length: f64,
     interface_stiffness: f64,
     seconds: f64,
+    /// Dissipation control: the switch (U, mm) and the largest τ of a converged step (mJ).
+    switched_at: Option<f64>,
+    largest_tau: f64,
 }
 
 impl MeshRun {
@@ -177,6 +186,7 @@ fn run_mesh(nx: usize) -> MeshRun {
     };
     let (d1, d3) = (law.modes[1].delta1(), law.modes[1].delta3());
     let rows = world.resource::<History>().rows.clone();
+    let pf = *world.resource::<afem::pipeline::PathFollowingStats>();
     let mesh_area = {
         let g = world.resource::<afem::resources::MeshGeometry>();
         (0..g.mesh.quads.len()).map(|q| g.mesh.quad_area(q)).collect::<Vec<_>>()
@@ -200,6 +210,8 @@ fn run_mesh(nx: usize) -> MeshRun {
         zone_length: zone_area / WIDTH,
         interface_stiffness: law.modes[1].stiffness,
         seconds,
+        switched_at: pf.switched_at_mm,
+        largest_tau: pf.step_range_mj[1],
     }
 }
 
@@ -222,7 +234,8 @@ fn runs() -> &'static (Reference, Vec<MeshRun>) {
             eprintln!(
                 "nx {} (h {:.4} mm, l∞/h {:.1}): {:?}, {} increments, {:.2} s; Newton iterations per \
                  increment: softening {:.2} ({} incs), plateau {:.2} ({} incs); final delaminated \
-                 length {:.3} mm, softening zone {:.4} mm",
+                 length {:.3} mm, softening zone {:.4} mm; dissipation control from U = {:?} mm, \
+                 largest τ {:.4} mJ",
                 m.nx,
                 m.h,
                 r.zone_rigid / m.h,
@@ -234,7 +247,9 @@ fn runs() -> &'static (Reference, Vec<MeshRun>) {
                 avg(&pl),
                 pl.len(),
                 m.rows.last().map(|r| r.delaminated_area_mm2).unwrap_or(0.0) / WIDTH,
-                m.zone_length
+                m.zone_length,
+                m.switched_at,
+                m.largest_tau
             );
         }
         (r, runs)
@@ -268,6 +283,17 @@ fn every_mesh_reaches_the_plateau_and_grows_several_mm() {
         let a = m.rows.last().unwrap().delaminated_area_mm2 / WIDTH;
         assert!(a > 8.0, "nx {}: delamination grew only {a} mm", m.nx);
         assert!(a < 15.0, "nx {}: delamination {a} mm too close to x = 0", m.nx);
+        let cap = CaseConfig::load(&case_path())
+            .expect("case loads")
+            .solver
+            .max_dissipation_step
+            .expect("the case caps its dissipation steps");
+        assert!(
+            m.switched_at.is_none() || m.largest_tau <= cap,
+            "nx {}: a dissipation step of {} mJ above the cap {cap} mJ",
+            m.nx,
+            m.largest_tau
+        );
         assert!(
             m.plateau().len() >= 30,
             "nx {}: {} plateau increments",
@@ -309,9 +335,14 @@ fn plateau_load_matches_n_c_and_converges_with_the_mesh() {
         errors.push((m.h, dev, mean));
     }
     for w in errors.windows(2) {
+        let order = (w[0].1 / w[1].1).ln() / (w[0].0 / w[1].0).ln();
+        eprintln!(
+            "h {} → {}: largest plateau deviation {:.3e} → {:.3e}, observed order {order:.2}",
+            w[0].0, w[1].0, w[0].1, w[1].1
+        );
         assert!(
-            w[1].1 < w[0].1,
-            "the plateau error must drop with the element size: h {} → {:.3e}, h {} → {:.3e}",
+            w[1].1 * (w[0].0 / w[1].0) <= w[0].1,
+            "the plateau error must drop at least as fast as the element size: h {} → {:.3e}, h {} → {:.3e}",
             w[0].0,
             w[0].1,
             w[1].0,
@@ -382,9 +413,14 @@ fn delamination_energy_is_g_iic_per_unit_of_new_area() {
                 m.nx
             );
         }
+        // The energy held in the zone is steady. Stations of integration points (two per element
+        // along x) sample it, and its content changes by up to the toughness of one station's
+        // crack length, GIIc·h/2 per unit width, as the tip passes a station; on the finest
+        // meshes 2 % of the reference bounds it.
+        let steady = (0.02 * r.zone_energy * WIDTH).max(r.g_iic * 0.5 * m.h * WIDTH);
         assert!(
-            (held_last - held_first).abs() < 0.02 * r.zone_energy * WIDTH,
-            "nx {}: the zone energy is not steady ({held_first} → {held_last} mJ)",
+            (held_last - held_first).abs() < steady,
+            "nx {}: the zone energy is not steady ({held_first} → {held_last} mJ, allowed {steady} mJ)",
             m.nx
         );
     }

@@ -53,6 +53,8 @@ fn base_case() -> CaseConfig {
     case.load.max_displacement = U_MAX;
     case.load.max_increment_factor = 1.0;
     case.solver.easy_iterations = 0;
+    // Plain displacement control: the cut-backs under test are of displacement steps.
+    case.solver.path_following = afem::config::PathFollowing::Displacement;
     case.validate().expect("valid case");
     case
 }

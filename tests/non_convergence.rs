@@ -57,6 +57,9 @@ fn write_case(dir: &Path) -> PathBuf {
         .expect("[solver] table");
     solver.insert("max_iterations".into(), 1.into());
     solver.insert("residual_tolerance".into(), 1e-10.into());
+    // Plain displacement control (the case file switches to dissipation control at the first
+    // failed attempt): the stop under test is the displacement stepper's.
+    solver.insert("path_following".into(), "displacement".into());
     let load = t.get_mut("load").and_then(|v| v.as_table_mut()).expect("[load] table");
     load.insert("min_increment_fraction".into(), 0.75.into());
     let path = dir.join("case.toml");
