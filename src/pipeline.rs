@@ -580,11 +580,9 @@ pub fn run_load_steps_from(
                     } else {
                         f64::INFINITY
                     };
-                    if step.converged(easy, limit) {
+                    let largest = case.solver.max_dissipation_step.unwrap_or(f64::INFINITY);
+                    if step.converged(easy, limit, largest) {
                         st.du = (st.du * 1.5).min(du_max);
-                    }
-                    if let Some(cap) = case.solver.max_dissipation_step {
-                        step.tau = step.tau.min(cap);
                     }
                     st.tau = Some(step);
                     st.relax_steps = 0;
@@ -685,10 +683,12 @@ impl DissipationStepSize {
 
     /// After a converged step: τ grows by 1.5 when the step was `easy` and did not follow a
     /// halving, and never by more than `limit` (which may also shrink it: the factor that keeps
-    /// the next |ΔU| under the cap). Returns whether the step counted as easy for growth.
-    pub fn converged(&mut self, easy: bool, limit: f64) -> bool {
+    /// the next |ΔU| under the cap), nor above `largest` (mJ, `solver.max_dissipation_step`,
+    /// ∞ when unset). Returns whether the step counted as easy for growth.
+    pub fn converged(&mut self, easy: bool, limit: f64, largest: f64) -> bool {
         let grow = easy && !self.cut;
         self.tau *= (if grow { 1.5f64 } else { 1.0 }).min(limit);
+        self.tau = self.tau.min(largest);
         self.cut = false;
         grow
     }
@@ -837,22 +837,28 @@ mod tests {
     #[test]
     fn dissipation_step_size_follows_its_rule() {
         let mut s = DissipationStepSize::new(1.0);
-        assert!(s.converged(true, f64::INFINITY));
+        assert!(s.converged(true, f64::INFINITY, f64::INFINITY));
         assert_eq!(s.tau, 1.5);
-        assert!(!s.converged(false, f64::INFINITY));
+        assert!(!s.converged(false, f64::INFINITY, f64::INFINITY));
         assert_eq!(s.tau, 1.5);
         assert!(!s.failed());
         assert_eq!(s.tau, 0.75);
         // Right after the halving an easy step keeps τ; the one after grows it.
-        assert!(!s.converged(true, f64::INFINITY));
+        assert!(!s.converged(true, f64::INFINITY, f64::INFINITY));
         assert_eq!(s.tau, 0.75);
-        assert!(s.converged(true, f64::INFINITY));
+        assert!(s.converged(true, f64::INFINITY, f64::INFINITY));
         assert_eq!(s.tau, 1.125);
         // The cap factor bounds the growth and may shrink τ on a hard step.
-        assert!(s.converged(true, 1.25));
+        assert!(s.converged(true, 1.25, f64::INFINITY));
         assert_eq!(s.tau, 1.40625);
-        assert!(!s.converged(false, 0.5));
+        assert!(!s.converged(false, 0.5, f64::INFINITY));
         assert_eq!(s.tau, 0.703125);
+        // `solver.max_dissipation_step` bounds τ whatever the growth (and τ₀ in
+        // `first_dissipation_step`).
+        assert!(s.converged(true, f64::INFINITY, 0.9));
+        assert_eq!(s.tau, 0.9);
+        assert!(s.converged(true, f64::INFINITY, 0.9));
+        assert_eq!(s.tau, 0.9);
         let mut s = DissipationStepSize::new(1.0);
         for _ in 0..6 {
             assert!(!s.failed());
