@@ -510,6 +510,28 @@ pub fn solve_equilibrium(world: &mut World) {
             }
             hold_u = true;
         }
+        // Under displacement control too, an ordinary step that ruptures fibres is rejected when
+        // the rupture step is available: the stepper cuts the step back (or, with
+        // `path_following = "dissipation"`, switches to dissipation control, which halves τ) until
+        // the rupture displacement is bracketed within the smallest step, and the rupture step
+        // takes the cascade. Accepted, such a step ran the cascade at its full ΔU, and the
+        // strength was the last increment before it, up to a whole step short of the peak
+        // (measured on the short DNT with G_IIc +10 % and `secant_scale = 0.02`: 243.7 MPa at
+        // U = 0.34 mm, the step to 0.36 mm ruptured 15 elements; bracketed, 251.0 MPa). The
+        // rupture and relaxation steps (held U, a pseudo-time step set) take their cascades.
+        let held_step = {
+            let l = world.resource::<crate::resources::LoadState>();
+            l.pseudo_dt > 0.0 && l.dissipation_step.is_none()
+        };
+        if arc.is_none() && !held_step && n_ruptured > n_pending && settings.rupture_step_available() {
+            eq.ruptures_at_failure = n_ruptured;
+            eq.failure = Some(format!(
+                "damage round {round}: {n_ruptured} fibre ruptures under displacement control (rejected: the \
+                 rupture is bracketed within the smallest step, and the rupture step takes the cascade)"
+            ));
+            world.insert_resource(eq);
+            return;
+        }
         pass += 1;
         if world.resource::<DamageChanged>().0 {
             round += 1;

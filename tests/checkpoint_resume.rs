@@ -12,9 +12,10 @@
 //! `assets/verification/dnt_short.toml` (the DNT with every mechanism on, le = 0.5 mm, 60 mm
 //! long; it reaches the load drop in about 21 increments, through rejected attempts, the switch
 //! to dissipation control, fibre ruptures and the rupture step). It is stopped at the first
-//! increment committed after a rejected attempt that had inserted cracks, so that the restored
-//! state holds rolled-back augmentation and the path after it needs the dissipation control's
-//! state and the stepper's halved steps.
+//! increment committed after a rejected attempt (the displacement step that ruptures the first
+//! fibres, rejected in its first damage round, which had inserted cracks: entities are freed
+//! by its rollback), so that the restored state holds rolled-back augmentation and the path
+//! after it needs the dissipation control's state and the stepper's halved steps.
 //! Tolerance: exact. Every column of `history.csv` but the wall time, and `attempts.csv`,
 //! `patterns.jsonl` and `ruptures.csv` byte for byte; the summary's physical figures and work
 //! counters equal (one more symbolic analysis: the resumed run analyses its pattern once).
@@ -55,8 +56,9 @@ fn fresh_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// The first increment committed after a rejected attempt that had inserted cracks (attempts.csv:
-/// increment, control, …, converged, …, damage_rounds ≥ 2).
+/// The first increment committed after a rejected attempt (attempts.csv: increment, control, …,
+/// converged, …, damage_rounds ≥ 1); that the attempt's rollback freed entities (its inserted
+/// cracks) is asserted on the checkpoint.
 fn increment_after_rollback(dir: &Path) -> usize {
     let text = std::fs::read_to_string(dir.join("attempts.csv")).expect("attempts.csv");
     let mut rejected_with_rounds = false;
@@ -67,7 +69,7 @@ fn increment_after_rollback(dir: &Path) -> usize {
             f[5] == "true",
             f[7].parse::<usize>().unwrap(),
         );
-        if !converged && rounds >= 2 {
+        if !converged && rounds >= 1 {
             rejected_with_rounds = true;
         } else if converged && rejected_with_rounds {
             return inc;

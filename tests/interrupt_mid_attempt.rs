@@ -13,8 +13,9 @@
 //! ones). Case: `assets/verification/dnt_short.toml` (every mechanism on, le = 0.5 mm, 60 mm
 //! long). The interrupt is raised by a probe system added to the Newton schedule (the same hook
 //! a user's mechanism uses) two evaluations after the first crack insertion of an attempt that
-//! follows a rolled-back one (on this case a dissipation step, the second try of its
-//! increment), so that the abandoned attempt has augmented the mesh (ghost dofs,
+//! follows a rolled-back one (on this case a dissipation step, the third try of its
+//! increment, after the displacement step that ruptured the first fibres and a dissipation
+//! step that did, both rejected), so that the abandoned attempt has augmented the mesh (ghost dofs,
 //! crack entities) and its rollback must restore the dof map, the crack network and the
 //! ledgers.
 //! Tolerance: exact. After the flag is set at most one more evaluation runs (the one that may
@@ -98,9 +99,10 @@ fn text(dir: &Path, name: &str) -> String {
     std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
-/// The attempt to interrupt (its row in `attempts.csv`, from 0): the first with damage rounds
-/// (it inserts cracks) after a rejected one that had inserted cracks (so that the state before
-/// it already holds rolled-back augmentation).
+/// The attempt to interrupt (its row in `attempts.csv`, from 0): the first with two or more
+/// damage rounds (it inserts cracks) after a rejected one (on this case the displacement step
+/// that ruptures the first fibres, rejected in its first damage round, which had inserted
+/// cracks: so the state before it already holds rolled-back augmentation).
 fn attempt_to_interrupt(dir: &Path) -> usize {
     let mut rejected_with_rounds = false;
     for (a, l) in text(dir, "attempts.csv").lines().skip(1).enumerate() {
@@ -109,7 +111,7 @@ fn attempt_to_interrupt(dir: &Path) -> usize {
         if rounds >= 2 && rejected_with_rounds {
             return a;
         }
-        if !converged && rounds >= 2 {
+        if !converged && rounds >= 1 {
             rejected_with_rounds = true;
         }
     }
