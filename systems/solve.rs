@@ -292,6 +292,11 @@ pub const INTERRUPTED_FAILURE: &str = "interrupted";
 /// round changed anything (bounded by `solver.max_damage_rounds`).
 pub fn solve_equilibrium(world: &mut World) {
     let settings = world.resource::<Case>().0.solver.clone();
+    // A step at held U (rupture or relaxation: the stepper sets the pseudo-time step).
+    let held = {
+        let l = world.resource::<crate::resources::LoadState>();
+        l.pseudo_dt > 0.0 && l.dissipation_step.is_none()
+    };
     let retry_drag = {
         // Pseudo-time of the increment for the viscous regularisation: ΔU / U_max.
         let umax = world.resource::<Case>().0.load.max_displacement;
@@ -304,8 +309,6 @@ pub fn solve_equilibrium(world: &mut World) {
         // No viscosity under dissipation control: its ζ stiffens the tangent of every point that
         // has not failed above the secant stiffness, which the constraint reads as a snap-back.
         let viscous = settings.viscosity > 0.0 && dt > 0.0 && l.dissipation_step.is_none();
-        // A step at held U (rupture or relaxation: the stepper sets the pseudo-time step).
-        let held = l.pseudo_dt > 0.0 && l.dissipation_step.is_none();
         let mut mode = world.resource_mut::<crate::resources::TangentMode>();
         mode.viscosity = if viscous { settings.viscosity / dt } else { 0.0 };
         mode.failed_drag = if viscous && held && settings.viscous_failed_points {
@@ -493,44 +496,39 @@ pub fn solve_equilibrium(world: &mut World) {
         }
         world.resource_mut::<StageTimers>().damage += t0.elapsed().as_secs_f64();
         let n_ruptured = world.resource::<crate::systems::damage::PendingDamage>().ruptured.len();
-        if arc.is_some() && n_ruptured > n_pending {
-            if settings.rupture_step_available() {
-                // With the rupture step available, an attempt under dissipation control that
-                // ruptures fibres is rejected at once: the stepper halves τ until the rupture
-                // displacement is bracketed within the smallest step, then the viscous rupture
-                // step takes the cascade. Re-equilibrating the cascade at fixed U first only
-                // failed, later and dearer: on the main job 8 attempts, 2 716 Newton iterations.
+        if n_ruptured > n_pending {
+            // With the rupture step available, an attempt that ruptures fibres is rejected at
+            // once, in the damage round of its first ruptures, unless it is itself a step at held
+            // U (the rupture and relaxation steps take their cascades): the stepper halves τ
+            // under dissipation control, and under displacement control cuts the step back (or,
+            // with `path_following = "dissipation"`, switches to dissipation control), until the
+            // rupture displacement is bracketed within the smallest step; then the viscous
+            // rupture step takes the cascade. Under dissipation control, re-equilibrating the
+            // cascade at fixed U first only failed, later and dearer: on the main job 8 attempts,
+            // 2 716 Newton iterations. Under displacement control, accepted, such a step ran the
+            // cascade at its full ΔU, and the strength was the last increment before it, up to a
+            // whole step short of the peak (measured on the short DNT with G_IIc +10 % and
+            // `secant_scale = 0.02`: 243.7 MPa at U = 0.34 mm, the step to 0.36 mm ruptured 15
+            // elements; bracketed, 251.0 MPa).
+            if settings.rupture_step_available() && !held {
                 eq.ruptures_at_failure = n_ruptured;
-                eq.failure = Some(format!(
-                    "damage round {round}: {n_ruptured} fibre ruptures under dissipation control (rejected: \
-                     the rupture step takes the cascade)"
-                ));
+                eq.failure = Some(if arc.is_some() {
+                    format!(
+                        "damage round {round}: {n_ruptured} fibre ruptures under dissipation control (rejected: \
+                         the rupture step takes the cascade)"
+                    )
+                } else {
+                    format!(
+                        "damage round {round}: {n_ruptured} fibre ruptures under displacement control (rejected: \
+                         the rupture is bracketed within the smallest step, and the rupture step takes the cascade)"
+                    )
+                });
                 world.insert_resource(eq);
                 return;
             }
-            hold_u = true;
-        }
-        // Under displacement control too, an ordinary step that ruptures fibres is rejected when
-        // the rupture step is available: the stepper cuts the step back (or, with
-        // `path_following = "dissipation"`, switches to dissipation control, which halves τ) until
-        // the rupture displacement is bracketed within the smallest step, and the rupture step
-        // takes the cascade. Accepted, such a step ran the cascade at its full ΔU, and the
-        // strength was the last increment before it, up to a whole step short of the peak
-        // (measured on the short DNT with G_IIc +10 % and `secant_scale = 0.02`: 243.7 MPa at
-        // U = 0.34 mm, the step to 0.36 mm ruptured 15 elements; bracketed, 251.0 MPa). The
-        // rupture and relaxation steps (held U, a pseudo-time step set) take their cascades.
-        let held_step = {
-            let l = world.resource::<crate::resources::LoadState>();
-            l.pseudo_dt > 0.0 && l.dissipation_step.is_none()
-        };
-        if arc.is_none() && !held_step && n_ruptured > n_pending && settings.rupture_step_available() {
-            eq.ruptures_at_failure = n_ruptured;
-            eq.failure = Some(format!(
-                "damage round {round}: {n_ruptured} fibre ruptures under displacement control (rejected: the \
-                 rupture is bracketed within the smallest step, and the rupture step takes the cascade)"
-            ));
-            world.insert_resource(eq);
-            return;
+            if arc.is_some() {
+                hold_u = true;
+            }
         }
         pass += 1;
         if world.resource::<DamageChanged>().0 {

@@ -273,6 +273,11 @@ fn reference_values_are_the_q11_ones() {
 #[test]
 fn every_mesh_reaches_the_plateau_and_grows_several_mm() {
     let (_, runs) = runs();
+    let cap = CaseConfig::load(&case_path())
+        .expect("case loads")
+        .solver
+        .max_dissipation_step
+        .expect("the case caps its dissipation steps");
     for m in runs {
         assert_eq!(
             m.termination,
@@ -283,11 +288,6 @@ fn every_mesh_reaches_the_plateau_and_grows_several_mm() {
         let a = m.rows.last().unwrap().delaminated_area_mm2 / WIDTH;
         assert!(a > 8.0, "nx {}: delamination grew only {a} mm", m.nx);
         assert!(a < 15.0, "nx {}: delamination {a} mm too close to x = 0", m.nx);
-        let cap = CaseConfig::load(&case_path())
-            .expect("case loads")
-            .solver
-            .max_dissipation_step
-            .expect("the case caps its dissipation steps");
         assert!(
             m.switched_at.is_none() || m.largest_tau <= cap,
             "nx {}: a dissipation step of {} mJ above the cap {cap} mJ",
