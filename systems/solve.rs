@@ -512,17 +512,17 @@ pub fn solve_equilibrium(world: &mut World) {
             // elements; bracketed, 251.0 MPa).
             if settings.rupture_step_available() && !held {
                 eq.ruptures_at_failure = n_ruptured;
-                eq.failure = Some(if arc.is_some() {
-                    format!(
-                        "damage round {round}: {n_ruptured} fibre ruptures under dissipation control (rejected: \
-                         the rupture step takes the cascade)"
-                    )
+                let (control, why) = if arc.is_some() {
+                    ("dissipation", "the rupture step takes the cascade")
                 } else {
-                    format!(
-                        "damage round {round}: {n_ruptured} fibre ruptures under displacement control (rejected: \
-                         the rupture is bracketed within the smallest step, and the rupture step takes the cascade)"
+                    (
+                        "displacement",
+                        "the rupture is bracketed within the smallest step, and the rupture step takes the cascade",
                     )
-                });
+                };
+                eq.failure = Some(format!(
+                    "damage round {round}: {n_ruptured} fibre ruptures under {control} control (rejected: {why})"
+                ));
                 world.insert_resource(eq);
                 return;
             }
