@@ -259,9 +259,10 @@ pub struct PathFollowingStats {
     /// Of those, increments whose first equilibrium was a displacement step, because the
     /// dissipation predictor found an elastic response.
     pub displacement_steps_after_switch: usize,
-    /// U at the switch to dissipation control (mm; `None` if it never switched).
+    /// U at the (first) switch to dissipation control (mm; `None` if it never switched; a run
+    /// switches again after a relaxation at fixed U has come to rest).
     pub switched_at_mm: Option<f64>,
-    /// The first dissipation step τ₀ (mJ).
+    /// The first dissipation step τ₀ of the first switch (mJ).
     pub first_step_mj: f64,
     /// Smallest and largest τ of a converged step (mJ).
     pub step_range_mj: [f64; 2],
@@ -516,13 +517,18 @@ pub fn run_load_steps_from(
             st.relax_steps += 1;
             let eq = world.resource::<Equilibrium>().clone();
             let f_after = last_reaction_force(world);
-            // Quiet (no insertion round, load steady to 0.1 %): resume loading at the smallest step.
+            // Quiet (no insertion round, load steady to 0.1 %): the relaxation has come to rest,
+            // and loading resumes at the smallest step under displacement control, as at the start
+            // of the run; under `path_following = "dissipation"` the next failed attempt switches
+            // again, with a τ₀ from the state at rest. (Resumed under dissipation control, at
+            // τ₀/16, a state at rest after a partial cascade, which reloads nearly elastically,
+            // asked for far roots: the DNT without transverse cracks cycled between refused
+            // dissipation attempts, predictor |δU| 0.20 mm above the cap or ΔU = −0.49 mm, and
+            // quiet relaxation steps, ~300 Newton iterations a cycle, for 40 minutes.)
             if !pushed && eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
                 st.relax = None;
                 st.du = du_min;
-                if let Some(t) = st.tau.as_mut() {
-                    t.restart();
-                }
+                st.tau = None;
             }
             if st.relax_steps > case.solver.relaxation_steps {
                 // A quiet last step: the relaxation came to rest, and it is the loading attempts
@@ -655,7 +661,8 @@ pub fn run_load_steps_from(
 /// attempt fails, and grows by 1.5 after an easy converged step unless that step came right after
 /// a halving (a halving that bracketed a fibre rupture, or a hard step, is not undone at once:
 /// growing there repeated the failed attempt, `attempts.csv` of the main job). The stepper gives
-/// up on τ below τ₀/64, and a quiet relaxation step restarts it at τ₀/16.
+/// up on τ below τ₀/64; after a relaxation at fixed U comes to rest, loading resumes under
+/// displacement control, and the next failed attempt switches again with a new τ₀.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DissipationStepSize {
     /// The first step τ₀ (mJ), from [`first_dissipation_step`].
@@ -699,20 +706,17 @@ impl DissipationStepSize {
         self.cut = true;
         self.tau < self.smallest() * (1.0 - 1e-12)
     }
-
-    /// After a quiet relaxation step: loading resumes at τ₀/16.
-    pub fn restart(&mut self) {
-        self.tau = self.tau0 / 16.0;
-    }
 }
 
-/// Switches the stepper to dissipation control at U = `committed` (mm): books the switch in
+/// Switches the stepper to dissipation control at U = `committed` (mm): books the first switch in
 /// [`PathFollowingStats`] and returns τ₀ (mJ) from [`first_dissipation_step`].
 fn switch_to_dissipation(world: &mut World, case: &CaseConfig, committed: f64) -> f64 {
     let tau0 = first_dissipation_step(world, case);
     let mut st = world.resource_mut::<PathFollowingStats>();
-    st.switched_at_mm = Some(committed);
-    st.first_step_mj = tau0;
+    if st.switched_at_mm.is_none() {
+        st.switched_at_mm = Some(committed);
+        st.first_step_mj = tau0;
+    }
     tau0
 }
 
@@ -832,7 +836,7 @@ mod tests {
 
     /// The step-size rule of [`DissipationStepSize`] as documented: ×1.5 after an easy step,
     /// ×0.5 on failure, no growth on the step right after a halving, the cap factor applied
-    /// always, the smallest step τ₀/64 after six halvings, the restart at τ₀/16. Exact (powers
+    /// always, the smallest step τ₀/64 after six halvings. Exact (powers
     /// of two and 1.5 in binary floating point).
     #[test]
     fn dissipation_step_size_follows_its_rule() {
@@ -865,8 +869,6 @@ mod tests {
         }
         assert_eq!(s.tau, s.smallest());
         assert!(s.failed());
-        s.restart();
-        assert_eq!(s.tau, 1.0 / 16.0);
     }
 
     /// An element that ruptures and is then cut in the same attempt is intact again after the

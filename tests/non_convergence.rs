@@ -28,6 +28,17 @@
 //! must stop after the limit, and its termination must say that the loading attempts fail, with
 //! the Newton limit, not that the relaxation does not settle (the relaxation steps counted in
 //! `attempts.csv` and the summary equal the count the message gives).
+//!
+//! Third case: the second under dissipation control (`solver.path_following = "dissipation"`,
+//! the load stepping of DESIGN.md 5: displacement control until an attempt fails, then path
+//! following). A relaxation at fixed U that has come to rest leaves a state that reloads like
+//! the start of the run, so loading resumes under displacement control at the smallest step,
+//! and its failure switches to dissipation control again. Asserted from `attempts.csv`: every
+//! attempt right after a quiet relaxation step is a displacement step to the committed U plus
+//! ΔU_min (bit for bit), and a rejected one is followed by dissipation-controlled attempts; the
+//! termination is the second case's, naming the Newton limit. (Before this rule loading resumed
+//! under dissipation control at τ₀/16: on the DNT without transverse cracks those attempts found
+//! only far roots, and the run cycled for 40 minutes; README "Mechanism suppression".)
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -279,5 +290,84 @@ fn a_relaxation_at_rest_names_the_failing_loading_attempt() {
     let steps = o.summary.relaxation_steps;
     assert_eq!(steps, case.solver.relaxation_steps + 1, "relaxation steps taken");
     assert!(msg.contains(&format!("{steps} relaxation steps")), "{msg}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn loading_resumes_under_displacement_control_after_a_relaxation_at_rest() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("non_convergence_relaxation_dissipation");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let case_path = write_case(&dir);
+    let text = std::fs::read_to_string(&case_path).expect("case readable");
+    let mut t: toml::Table = toml::from_str(&text).expect("case is TOML");
+    let solver = t
+        .get_mut("solver")
+        .and_then(|v| v.as_table_mut())
+        .expect("[solver] table");
+    solver.insert("path_following".into(), "dissipation".into());
+    solver.insert("viscosity".into(), 0.6.into());
+    solver.insert("relaxation_steps".into(), 5.into());
+    std::fs::write(&case_path, toml::to_string(&t).expect("serialises")).expect("case written");
+    let case = CaseConfig::load(&case_path).expect("written case loads");
+    let out = dir.join("out");
+    let output = Command::new(env!("CARGO_BIN_EXE_afem"))
+        .arg("run")
+        .arg(&case_path)
+        .arg("--out")
+        .arg(&out)
+        .args(["--threads", "1", "--quiet", "--no-rerun"])
+        .output()
+        .expect("the binary runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(3), "exit code; stderr: {stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json written"))
+            .expect("summary.json is JSON");
+    let termination = summary["termination"].as_str().expect("termination string");
+    assert!(termination.contains("loading does not go on"), "{termination}");
+    assert!(
+        termination.contains("did not converge in 1 iterations"),
+        "{termination}"
+    );
+
+    let att = std::fs::read_to_string(out.join("attempts.csv")).expect("attempts.csv written");
+    let mut lines = att.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let attempts: Vec<Vec<&str>> = lines.map(|l| l.splitn(header.len(), ',').collect()).collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (cc, cconv, cu0, cu) = (
+        col("control"),
+        col("converged"),
+        col("committed_displacement_mm"),
+        col("applied_displacement_mm"),
+    );
+    let du_min = case.load.max_displacement / case.load.increments as f64 * case.load.min_increment_fraction;
+    let mut resumed = 0;
+    let mut switched_again = 0;
+    for k in 1..attempts.len() {
+        let (prev, a) = (&attempts[k - 1], &attempts[k]);
+        if prev[cc] != "relaxation" || prev[cconv] != "true" || a[cc] == "relaxation" {
+            continue;
+        }
+        // The relaxation step before came to rest (each does at once here: one iteration, the
+        // load steady), and loading resumed.
+        assert_eq!(a[cc], "displacement", "attempt {k} after a relaxation at rest: {a:?}");
+        let committed: f64 = a[cu0].parse().expect("committed U");
+        let applied: f64 = a[cu].parse().expect("applied U");
+        assert_eq!(
+            applied.to_bits(),
+            (committed + du_min).min(case.load.max_displacement).to_bits(),
+            "attempt {k}: the smallest step ΔU_min = {du_min} from U = {committed}"
+        );
+        resumed += 1;
+        if a[cconv] == "false" {
+            let next = attempts.get(k + 1).expect("an attempt follows the rejected one");
+            assert_eq!(next[cc], "dissipation", "attempt {}: the switch again", k + 1);
+            switched_again += 1;
+        }
+    }
+    assert!(resumed >= case.solver.relaxation_steps, "{resumed} resumptions");
+    assert!(switched_again >= 1, "no switch after a resumption");
     let _ = std::fs::remove_dir_all(&dir);
 }
