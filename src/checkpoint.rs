@@ -40,8 +40,9 @@ use crate::systems::solve::*;
 
 /// Version of the checkpoint layout; a file of another version is refused. Bumped with every
 /// change of the saved types (bincode is not self-describing): 1 = commit 142c7eb; 2 = the count
-/// of freed entities appended (a format-1 file is read as format 2 with a count of 0).
-pub const FORMAT: u32 = 2;
+/// of freed entities appended (a format-1 file is read as format 2 with a count of 0); 3 = the
+/// stepper's [`Stepper::resumed_under_dissipation`] appended (false in files of formats 1 and 2).
+pub const FORMAT: u32 = 3;
 
 /// File name of the checkpoint in the output folder.
 pub const FILE: &str = "checkpoint.bin";
@@ -228,6 +229,9 @@ pub struct Checkpoint<'a> {
     /// [`CrackLog::freed_entities`] at the checkpoint (last, so that a format-1 file, which
     /// lacks it, reads as format 2 with 0 appended).
     freed_entities: usize,
+    /// [`Stepper::resumed_under_dissipation`] (last, so that files of formats 1 and 2 read as
+    /// format 3 with `false` appended).
+    resumed_under_dissipation: bool,
 }
 
 impl Checkpoint<'_> {
@@ -466,6 +470,7 @@ pub fn capture_ref<'w>(
         interfaces,
         dynamic: dyn_states,
         freed_entities: world.get_resource::<CrackLog>().map_or(0, |l| l.freed_entities),
+        resumed_under_dissipation: stepper.resumed_under_dissipation,
         ledgers,
     })
 }
@@ -521,22 +526,32 @@ pub fn read(dir: &Path) -> Result<Checkpoint<'static>, CheckpointError> {
     let format = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
     let ck: Checkpoint<'static> = match format {
         FORMAT => options().with_limit(len).deserialize_from(r),
-        1 => {
-            // Format 1 is format 2 without the trailing count (u64, fixed-width): read as 0.
+        1 | 2 => {
+            // Format 2 is format 3 without the trailing flag (a bool, one byte): read as false;
+            // format 1 lacks the count before it as well (u64, fixed-width): read as 0.
             let mut bytes = Vec::new();
             r.read_to_end(&mut bytes).map_err(|e| err(e.to_string()))?;
-            bytes.extend_from_slice(&0u64.to_le_bytes());
-            options().with_limit(len + 8).deserialize(&bytes)
+            if format == 1 {
+                bytes.extend_from_slice(&0u64.to_le_bytes());
+            }
+            bytes.push(0);
+            options().with_limit(len + 9).deserialize(&bytes)
         }
         _ => {
             return Err(CheckpointError::Incompatible {
                 path,
-                message: format!("checkpoint format {format} (this afem reads formats 1 and {FORMAT})"),
+                message: format!("checkpoint format {format} (this afem reads formats 1 to {FORMAT})"),
             })
         }
     }
     .map_err(|e| err(format!("damaged checkpoint: {e}")))?;
-    Ok(Checkpoint { format: FORMAT, ..ck })
+    let mut stepper = ck.stepper;
+    stepper.resumed_under_dissipation = ck.resumed_under_dissipation;
+    Ok(Checkpoint {
+        format: FORMAT,
+        stepper,
+        ..ck
+    })
 }
 
 /// The world of a checkpoint, to inspect (the cracks, their ghost-node sets, the integration

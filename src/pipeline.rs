@@ -415,6 +415,12 @@ pub struct Stepper {
     relax_steps: usize,
     /// Dissipation control (`solver.path_following = "dissipation"`): τ once switched.
     pub tau: Option<DissipationStepSize>,
+    /// Loading resumed under dissipation control from a relaxation at rest, and no loading
+    /// increment has converged since: the next resumption from rest is under displacement
+    /// control. (Saved at the end of the checkpoint, [`crate::checkpoint`], so that files of the
+    /// earlier formats stay readable.)
+    #[serde(skip)]
+    pub resumed_under_dissipation: bool,
 }
 
 impl Stepper {
@@ -425,6 +431,7 @@ impl Stepper {
             relax: None,
             relax_steps: 0,
             tau: None,
+            resumed_under_dissipation: false,
         }
     }
 }
@@ -518,17 +525,27 @@ pub fn run_load_steps_from(
             let eq = world.resource::<Equilibrium>().clone();
             let f_after = last_reaction_force(world);
             // Quiet (no insertion round, load steady to 0.1 %): the relaxation has come to rest,
-            // and loading resumes at the smallest step under displacement control, as at the start
-            // of the run; under `path_following = "dissipation"` the next failed attempt switches
-            // again, with a τ₀ from the state at rest. (Resumed under dissipation control, at
-            // τ₀/16, a state at rest after a partial cascade, which reloads nearly elastically,
-            // asked for far roots: the DNT without transverse cracks cycled between refused
-            // dissipation attempts, predictor |δU| 0.20 mm above the cap or ΔU = −0.49 mm, and
-            // quiet relaxation steps, ~300 Newton iterations a cycle, for 40 minutes.)
+            // and loading resumes at the smallest step. Under dissipation control it resumes at
+            // τ₀/16, unless a resumption from rest failed that way already with no loading
+            // increment converged since: then under displacement control, as at the start of the
+            // run (the next failed attempt switches again, with a τ₀ from the state at rest). A
+            // state at rest after a partial cascade may reload nearly elastically, and its
+            // dissipation steps then find only far roots: the DNT without transverse cracks
+            // cycled between such refused attempts (predictor |δU| 0.20 mm above the cap, or
+            // ΔU = −0.49 mm) and quiet relaxation steps, ~300 Newton iterations a cycle, for 40
+            // minutes. Where the state at rest still dissipates as it reloads (ruptures one by
+            // one, the DNT without delamination), dissipation control brackets them with fewer
+            // iterations than displacement steps do (measured: 2 631 against 3 785 to U_max).
             if !pushed && eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
                 st.relax = None;
                 st.du = du_min;
-                st.tau = None;
+                match st.tau.as_mut() {
+                    Some(t) if !st.resumed_under_dissipation => {
+                        t.restart();
+                        st.resumed_under_dissipation = true;
+                    }
+                    _ => st.tau = None,
+                }
             }
             if st.relax_steps > case.solver.relaxation_steps {
                 // A quiet last step: the relaxation came to rest, and it is the loading attempts
@@ -592,6 +609,7 @@ pub fn run_load_steps_from(
                     }
                     st.tau = Some(step);
                     st.relax_steps = 0;
+                    st.resumed_under_dissipation = false;
                 }
                 Err(eq) if eq.interrupted() => continue,
                 Err(eq) => {
@@ -634,6 +652,7 @@ pub fn run_load_steps_from(
                     st.du = (st.du * 1.5).min(du_max);
                 }
                 st.relax_steps = 0;
+                st.resumed_under_dissipation = false;
             }
             Err(eq) if eq.interrupted() => continue,
             Err(eq) => {
@@ -661,8 +680,8 @@ pub fn run_load_steps_from(
 /// attempt fails, and grows by 1.5 after an easy converged step unless that step came right after
 /// a halving (a halving that bracketed a fibre rupture, or a hard step, is not undone at once:
 /// growing there repeated the failed attempt, `attempts.csv` of the main job). The stepper gives
-/// up on τ below τ₀/64; after a relaxation at fixed U comes to rest, loading resumes under
-/// displacement control, and the next failed attempt switches again with a new τ₀.
+/// up on τ below τ₀/64; after a relaxation at fixed U comes to rest, loading resumes at τ₀/16
+/// (or, when such a resumption failed already, under displacement control).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DissipationStepSize {
     /// The first step τ₀ (mJ), from [`first_dissipation_step`].
@@ -705,6 +724,11 @@ impl DissipationStepSize {
         self.tau *= 0.5;
         self.cut = true;
         self.tau < self.smallest() * (1.0 - 1e-12)
+    }
+
+    /// After a quiet relaxation step: loading resumes at τ₀/16.
+    pub fn restart(&mut self) {
+        self.tau = self.tau0 / 16.0;
     }
 }
 
@@ -836,7 +860,7 @@ mod tests {
 
     /// The step-size rule of [`DissipationStepSize`] as documented: ×1.5 after an easy step,
     /// ×0.5 on failure, no growth on the step right after a halving, the cap factor applied
-    /// always, the smallest step τ₀/64 after six halvings. Exact (powers
+    /// always, the smallest step τ₀/64 after six halvings, the restart at τ₀/16. Exact (powers
     /// of two and 1.5 in binary floating point).
     #[test]
     fn dissipation_step_size_follows_its_rule() {
@@ -869,6 +893,8 @@ mod tests {
         }
         assert_eq!(s.tau, s.smallest());
         assert!(s.failed());
+        s.restart();
+        assert_eq!(s.tau, 1.0 / 16.0);
     }
 
     /// An element that ruptures and is then cut in the same attempt is intact again after the

@@ -19,7 +19,9 @@
 //! Tolerance: exact. Every column of `history.csv` but the wall time, and `attempts.csv`,
 //! `patterns.jsonl` and `ruptures.csv` byte for byte; the summary's physical figures and work
 //! counters equal (one more symbolic analysis: the resumed run analyses its pattern once).
-//! Also: a format-1 checkpoint (the first layout) reads with a freed-entity count of 0; a
+//! Also: a format-1 checkpoint (the first layout) reads with a freed-entity count of 0 and a
+//! format-2 one with its count, both with the stepper's later flag off (the format-3 file's
+//! last byte, which reaches the stepper when set); a
 //! finished run leaves no checkpoint; a folder without one, or with a damaged one, is an
 //! error that names the file, not a panic; a resume may change the load schedule and the solver
 //! settings (here U_max, set to the checkpoint's U: the run ends there, its first k increments
@@ -144,18 +146,38 @@ fn resumed_run_equals_the_uninterrupted_one_bit_for_bit() {
         assert!(!a.is_empty(), "the stopped run has cracks");
         assert_eq!(a, b, "crack instances (ply, quads, ghost nodes) of the restored world");
     }
-    // A format-1 file (commit 142c7eb: format 2 without the trailing count of freed entities)
-    // reads as the same checkpoint with a count of 0.
-    let v1 = fresh_dir("v1");
-    std::fs::create_dir_all(&v1).expect("mkdir");
-    let mut bytes = std::fs::read(part.join(afem::checkpoint::FILE)).expect("checkpoint bytes");
-    bytes[8..12].copy_from_slice(&1u32.to_le_bytes());
-    bytes.truncate(bytes.len() - 8);
-    std::fs::write(v1.join(afem::checkpoint::FILE), &bytes).expect("write");
-    let ck1 = afem::checkpoint::read(&v1).expect("a format-1 checkpoint reads");
-    assert_eq!((ck1.increments, ck1.freed_entities()), (k, 0));
-    assert_eq!(ck1.stepper, ck.stepper);
-    let _ = std::fs::remove_dir_all(&v1);
+    // A format-1 file (commit 142c7eb: format 3 without the trailing count of freed entities
+    // and the stepper's flag) reads as the same checkpoint with a count of 0 and the flag off; a
+    // format-2 file (without the flag) with the flag off; the flag is the last byte of format 3.
+    let bytes3 = std::fs::read(part.join(afem::checkpoint::FILE)).expect("checkpoint bytes");
+    assert!(
+        !ck.stepper.resumed_under_dissipation,
+        "no resumption from rest in this run"
+    );
+    for (format, cut) in [(1u32, 9usize), (2, 1)] {
+        let v = fresh_dir(&format!("v{format}"));
+        std::fs::create_dir_all(&v).expect("mkdir");
+        let mut bytes = bytes3.clone();
+        bytes[8..12].copy_from_slice(&format.to_le_bytes());
+        bytes.truncate(bytes.len() - cut);
+        std::fs::write(v.join(afem::checkpoint::FILE), &bytes).expect("write");
+        let old = afem::checkpoint::read(&v).unwrap_or_else(|e| panic!("a format-{format} checkpoint reads: {e}"));
+        let freed = if format == 1 { 0 } else { ck.freed_entities() };
+        assert_eq!((old.increments, old.freed_entities()), (k, freed), "format {format}");
+        assert_eq!(old.stepper, ck.stepper, "format {format}");
+        let _ = std::fs::remove_dir_all(&v);
+    }
+    let v = fresh_dir("v3_flag");
+    std::fs::create_dir_all(&v).expect("mkdir");
+    let mut bytes = bytes3.clone();
+    *bytes.last_mut().expect("bytes") = 1;
+    std::fs::write(v.join(afem::checkpoint::FILE), &bytes).expect("write");
+    let flagged = afem::checkpoint::read(&v).expect("reads");
+    assert!(
+        flagged.stepper.resumed_under_dissipation,
+        "the trailing flag reaches the stepper"
+    );
+    let _ = std::fs::remove_dir_all(&v);
     // The partial files hold the first k increments exactly.
     assert_eq!(
         history_without_wall_time(&part)[..],

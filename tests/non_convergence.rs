@@ -31,14 +31,17 @@
 //!
 //! Third case: the second under dissipation control (`solver.path_following = "dissipation"`,
 //! the load stepping of DESIGN.md 5: displacement control until an attempt fails, then path
-//! following). A relaxation at fixed U that has come to rest leaves a state that reloads like
-//! the start of the run, so loading resumes under displacement control at the smallest step,
-//! and its failure switches to dissipation control again. Asserted from `attempts.csv`: every
-//! attempt right after a quiet relaxation step is a displacement step to the committed U plus
-//! ΔU_min (bit for bit), and a rejected one is followed by dissipation-controlled attempts; the
-//! termination is the second case's, naming the Newton limit. (Before this rule loading resumed
-//! under dissipation control at τ₀/16: on the DNT without transverse cracks those attempts found
-//! only far roots, and the run cycled for 40 minutes; README "Mechanism suppression".)
+//! following). A relaxation at fixed U that has come to rest resumes loading under dissipation
+//! control at τ₀/16; when that resumption fails down to the smallest step, and no loading
+//! increment has converged since, the next resumption is a displacement step of ΔU_min, as at
+//! the start of the run, whose failure switches to dissipation control again. Asserted from
+//! `attempts.csv`, walking the attempts with that rule: every resumption (the attempt right
+//! after a quiet relaxation step) is of the control the rule names, a displacement one to the
+//! committed U plus ΔU_min bit for bit, and a rejected displacement resumption is followed by
+//! dissipation-controlled attempts; both kinds occur; the termination is the second case's,
+//! naming the Newton limit. (Before the rule, every resumption was under dissipation control:
+//! on the DNT without transverse cracks those attempts found only far roots, and the run
+//! cycled for 40 minutes; README "Mechanism suppression".)
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -294,7 +297,7 @@ fn a_relaxation_at_rest_names_the_failing_loading_attempt() {
 }
 
 #[test]
-fn loading_resumes_under_displacement_control_after_a_relaxation_at_rest() {
+fn a_failed_resumption_from_rest_is_followed_by_displacement_control() {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("non_convergence_relaxation_dissipation");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
@@ -343,31 +346,49 @@ fn loading_resumes_under_displacement_control_after_a_relaxation_at_rest() {
         col("applied_displacement_mm"),
     );
     let du_min = case.load.max_displacement / case.load.increments as f64 * case.load.min_increment_fraction;
-    let mut resumed = 0;
-    let mut switched_again = 0;
+    // The rule, walked along the attempts: `flag` is set by a resumption under dissipation
+    // control and cleared by a converged loading increment.
+    let mut flag = false;
+    let (mut by_dissipation, mut by_displacement, mut switched_again) = (0, 0, 0);
     for k in 1..attempts.len() {
         let (prev, a) = (&attempts[k - 1], &attempts[k]);
-        if prev[cc] != "relaxation" || prev[cconv] != "true" || a[cc] == "relaxation" {
-            continue;
+        let resumption = prev[cc] == "relaxation" && prev[cconv] == "true" && a[cc] != "relaxation";
+        if resumption && !flag {
+            assert_eq!(
+                a[cc], "dissipation",
+                "attempt {k}, the first resumption from rest: {a:?}"
+            );
+            flag = true;
+            by_dissipation += 1;
+        } else if resumption {
+            assert_eq!(
+                a[cc], "displacement",
+                "attempt {k}, a resumption after a failed one: {a:?}"
+            );
+            let committed: f64 = a[cu0].parse().expect("committed U");
+            let applied: f64 = a[cu].parse().expect("applied U");
+            assert_eq!(
+                applied.to_bits(),
+                (committed + du_min).min(case.load.max_displacement).to_bits(),
+                "attempt {k}: the smallest step ΔU_min = {du_min} from U = {committed}"
+            );
+            by_displacement += 1;
+            if a[cconv] == "false" {
+                let next = attempts.get(k + 1).expect("an attempt follows the rejected one");
+                assert_eq!(next[cc], "dissipation", "attempt {}: the switch again", k + 1);
+                switched_again += 1;
+            }
         }
-        // The relaxation step before came to rest (each does at once here: one iteration, the
-        // load steady), and loading resumed.
-        assert_eq!(a[cc], "displacement", "attempt {k} after a relaxation at rest: {a:?}");
-        let committed: f64 = a[cu0].parse().expect("committed U");
-        let applied: f64 = a[cu].parse().expect("applied U");
-        assert_eq!(
-            applied.to_bits(),
-            (committed + du_min).min(case.load.max_displacement).to_bits(),
-            "attempt {k}: the smallest step ΔU_min = {du_min} from U = {committed}"
-        );
-        resumed += 1;
-        if a[cconv] == "false" {
-            let next = attempts.get(k + 1).expect("an attempt follows the rejected one");
-            assert_eq!(next[cc], "dissipation", "attempt {}: the switch again", k + 1);
-            switched_again += 1;
+        if a[cconv] == "true" && (a[cc] == "dissipation" || a[cc] == "displacement") {
+            flag = false;
         }
     }
-    assert!(resumed >= case.solver.relaxation_steps, "{resumed} resumptions");
+    assert!(by_dissipation >= 1, "no resumption under dissipation control");
+    assert!(by_displacement >= 1, "no resumption under displacement control");
     assert!(switched_again >= 1, "no switch after a resumption");
+    assert!(
+        by_dissipation + by_displacement >= case.solver.relaxation_steps,
+        "{by_dissipation} + {by_displacement} resumptions"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
