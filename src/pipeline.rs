@@ -416,8 +416,8 @@ pub struct Stepper {
     /// Dissipation control (`solver.path_following = "dissipation"`): τ once switched.
     pub tau: Option<DissipationStepSize>,
     /// Loading resumed under dissipation control from a relaxation at rest, and no loading
-    /// increment has converged since: the next resumption from rest is under displacement
-    /// control. (Saved at the end of the checkpoint, [`crate::checkpoint`], so that files of the
+    /// increment or rupture step has converged since: the next resumption from rest is under
+    /// displacement control. (Saved at the end of the checkpoint, [`crate::checkpoint`], so that files of the
     /// earlier formats stay readable.)
     #[serde(skip)]
     pub resumed_under_dissipation: bool,
@@ -508,6 +508,9 @@ pub fn run_load_steps_from(
                 Ok(drop) => {
                     if push > 0.0 {
                         world.resource_mut::<RuptureSteps>().0 += 1;
+                        // The rupture step loads, and it converged: a resumption from rest that
+                        // led to it did not fail.
+                        st.resumed_under_dissipation = false;
                     } else {
                         world.resource_mut::<RelaxationSteps>().0 += 1;
                     }
@@ -527,7 +530,8 @@ pub fn run_load_steps_from(
             // Quiet (no insertion round, load steady to 0.1 %): the relaxation has come to rest,
             // and loading resumes at the smallest step. Under dissipation control it resumes at
             // τ₀/16, unless a resumption from rest failed that way already with no loading
-            // increment converged since: then under displacement control, as at the start of the
+            // increment or rupture step converged since: then under displacement control, as at
+            // the start of the
             // run (the next failed attempt switches again, with a τ₀ from the state at rest). A
             // state at rest after a partial cascade may reload nearly elastically, and its
             // dissipation steps then find only far roots: the DNT without transverse cracks

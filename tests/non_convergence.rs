@@ -33,7 +33,7 @@
 //! the load stepping of DESIGN.md 5: displacement control until an attempt fails, then path
 //! following). A relaxation at fixed U that has come to rest resumes loading under dissipation
 //! control at τ₀/16; when that resumption fails down to the smallest step, and no loading
-//! increment has converged since, the next resumption is a displacement step of ΔU_min, as at
+//! increment or rupture step has converged since, the next resumption is a displacement step of ΔU_min, as at
 //! the start of the run, whose failure switches to dissipation control again. Asserted from
 //! `attempts.csv`, walking the attempts with that rule: every resumption (the attempt right
 //! after a quiet relaxation step) is of the control the rule names, a displacement one to the
@@ -347,7 +347,7 @@ fn a_failed_resumption_from_rest_is_followed_by_displacement_control() {
     );
     let du_min = case.load.max_displacement / case.load.increments as f64 * case.load.min_increment_fraction;
     // The rule, walked along the attempts: `flag` is set by a resumption under dissipation
-    // control and cleared by a converged loading increment.
+    // control and cleared by a converged loading increment or rupture step.
     let mut flag = false;
     let (mut by_dissipation, mut by_displacement, mut switched_again) = (0, 0, 0);
     for k in 1..attempts.len() {
@@ -379,7 +379,7 @@ fn a_failed_resumption_from_rest_is_followed_by_displacement_control() {
                 switched_again += 1;
             }
         }
-        if a[cconv] == "true" && (a[cc] == "dissipation" || a[cc] == "displacement") {
+        if a[cconv] == "true" && matches!(a[cc], "dissipation" | "displacement" | "rupture") {
             flag = false;
         }
     }
