@@ -417,8 +417,8 @@ pub struct Stepper {
     pub tau: Option<DissipationStepSize>,
     /// Loading resumed under dissipation control from a relaxation at rest, and no loading
     /// increment or rupture step has converged since: the next resumption from rest is under
-    /// displacement control. (Saved at the end of the checkpoint, [`crate::checkpoint`], so that files of the
-    /// earlier formats stay readable.)
+    /// displacement control. (Saved at the end of the checkpoint, [`crate::checkpoint`], so that
+    /// files of the earlier formats stay readable.)
     #[serde(skip)]
     pub resumed_under_dissipation: bool,
 }
@@ -531,15 +531,15 @@ pub fn run_load_steps_from(
             // and loading resumes at the smallest step. Under dissipation control it resumes at
             // τ₀/16, unless a resumption from rest failed that way already with no loading
             // increment or rupture step converged since: then under displacement control, as at
-            // the start of the
-            // run (the next failed attempt switches again, with a τ₀ from the state at rest). A
-            // state at rest after a partial cascade may reload nearly elastically, and its
-            // dissipation steps then find only far roots: the DNT without transverse cracks
-            // cycled between such refused attempts (predictor |δU| 0.20 mm above the cap, or
-            // ΔU = −0.49 mm) and quiet relaxation steps, ~300 Newton iterations a cycle, for 40
-            // minutes. Where the state at rest still dissipates as it reloads (ruptures one by
-            // one, the DNT without delamination), dissipation control brackets them with fewer
-            // iterations than displacement steps do (measured: 2 631 against 3 785 to U_max).
+            // the start of the run (the next failed attempt switches again, with a τ₀ from the
+            // state at rest). A state at rest after a partial cascade may reload nearly
+            // elastically, and its dissipation steps then find only far roots: the DNT without
+            // transverse cracks cycled between such refused attempts (predictor |δU| 0.20 mm
+            // above the cap, or ΔU = −0.49 mm) and quiet relaxation steps, ~300 Newton
+            // iterations a cycle, for 40 minutes. Where the state at rest still dissipates as it
+            // reloads (ruptures one by one, the DNT without delamination), dissipation control
+            // brackets them with fewer iterations than displacement steps do (measured: 2 631
+            // against 3 785 to U_max).
             if !pushed && eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
                 st.relax = None;
                 st.du = du_min;
