@@ -81,6 +81,42 @@ fn write_case(dir: &Path) -> PathBuf {
     path
 }
 
+/// Runs `afem run CASE --out OUT --threads 1 --quiet --no-rerun`, asserts that it stops early
+/// (exit code 3) without a panic, and returns its `summary.json`.
+fn run_stopping_early(case_path: &Path, out: &Path) -> serde_json::Value {
+    let output = Command::new(env!("CARGO_BIN_EXE_afem"))
+        .arg("run")
+        .arg(case_path)
+        .arg("--out")
+        .arg(out)
+        .args(["--threads", "1", "--quiet", "--no-rerun"])
+        .output()
+        .expect("the binary runs");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(
+        output.status.code(),
+        Some(3),
+        "exit code\nstdout: {stdout}\nstderr: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "the binary panicked: {stderr}");
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json written"))
+        .expect("summary.json is JSON")
+}
+
+/// `attempts.csv` of `out`: its header (checked against `afem::output::ATTEMPT_COLUMNS`) and its
+/// rows, split into the header's fields (the last, the failure text, may hold commas).
+fn read_attempts(out: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let att = std::fs::read_to_string(out.join("attempts.csv")).expect("attempts.csv written");
+    let mut lines = att.lines();
+    let header: Vec<String> = lines.next().expect("header").split(',').map(String::from).collect();
+    assert_eq!(header, afem::output::ATTEMPT_COLUMNS.to_vec(), "attempts.csv header");
+    let rows = lines
+        .map(|l| l.splitn(header.len(), ',').map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
 fn scratch_dir() -> PathBuf {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("non_convergence");
     let _ = std::fs::remove_dir_all(&dir);
@@ -113,27 +149,9 @@ fn stops_with_exit_code_3_and_keeps_a_complete_history() {
     let dir = scratch_dir();
     let case_path = write_case(&dir);
     let out = dir.join("out");
-    let output = Command::new(env!("CARGO_BIN_EXE_afem"))
-        .arg("run")
-        .arg(&case_path)
-        .arg("--out")
-        .arg(&out)
-        .args(["--threads", "1", "--quiet", "--no-rerun"])
-        .output()
-        .expect("the binary runs");
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(
-        output.status.code(),
-        Some(3),
-        "exit code\nstdout: {stdout}\nstderr: {stderr}"
-    );
-    assert!(!stderr.contains("panicked"), "the binary panicked: {stderr}");
+    let summary = run_stopping_early(&case_path, &out);
 
     // summary.json
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json written"))
-            .expect("summary.json is JSON");
     let termination = summary["termination"].as_str().expect("termination string");
     assert!(termination.contains("no convergence"), "termination: {termination}");
     assert!(
@@ -201,11 +219,7 @@ fn stops_with_exit_code_3_and_keeps_a_complete_history() {
     // attempts.csv: every attempt of the stepper; the converged ones are the history rows (same
     // number, same U, bit for bit), the rejected ones carry their failure, and the last attempt is
     // the rejected one that stopped the run.
-    let att = std::fs::read_to_string(out.join("attempts.csv")).expect("attempts.csv written");
-    let mut lines = att.lines();
-    let aheader: Vec<&str> = lines.next().expect("header").split(',').collect();
-    assert_eq!(aheader, afem::output::ATTEMPT_COLUMNS.to_vec(), "attempts.csv header");
-    let attempts: Vec<Vec<&str>> = lines.map(|l| l.splitn(aheader.len(), ',').collect()).collect();
+    let (aheader, attempts) = read_attempts(&out);
     let acol = |name: &str| aheader.iter().position(|h| *h == name).expect(name);
     let (ai, ac, au, af, actl) = (
         acol("increment"),
@@ -214,7 +228,7 @@ fn stops_with_exit_code_3_and_keeps_a_complete_history() {
         acol("failure"),
         acol("control"),
     );
-    let converged: Vec<&Vec<&str>> = attempts.iter().filter(|a| a[ac] == "true").collect();
+    let converged: Vec<&Vec<String>> = attempts.iter().filter(|a| a[ac] == "true").collect();
     assert_eq!(converged.len(), rows.len(), "converged attempts = history rows");
     for (a, r) in converged.iter().zip(&rows) {
         assert_eq!(
@@ -314,19 +328,7 @@ fn a_failed_resumption_from_rest_is_followed_by_displacement_control() {
     std::fs::write(&case_path, toml::to_string(&t).expect("serialises")).expect("case written");
     let case = CaseConfig::load(&case_path).expect("written case loads");
     let out = dir.join("out");
-    let output = Command::new(env!("CARGO_BIN_EXE_afem"))
-        .arg("run")
-        .arg(&case_path)
-        .arg("--out")
-        .arg(&out)
-        .args(["--threads", "1", "--quiet", "--no-rerun"])
-        .output()
-        .expect("the binary runs");
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(3), "exit code; stderr: {stderr}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json written"))
-            .expect("summary.json is JSON");
+    let summary = run_stopping_early(&case_path, &out);
     let termination = summary["termination"].as_str().expect("termination string");
     assert!(termination.contains("loading does not go on"), "{termination}");
     assert!(
@@ -334,10 +336,7 @@ fn a_failed_resumption_from_rest_is_followed_by_displacement_control() {
         "{termination}"
     );
 
-    let att = std::fs::read_to_string(out.join("attempts.csv")).expect("attempts.csv written");
-    let mut lines = att.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let attempts: Vec<Vec<&str>> = lines.map(|l| l.splitn(header.len(), ',').collect()).collect();
+    let (header, attempts) = read_attempts(&out);
     let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
     let (cc, cconv, cu0, cu) = (
         col("control"),
@@ -379,7 +378,7 @@ fn a_failed_resumption_from_rest_is_followed_by_displacement_control() {
                 switched_again += 1;
             }
         }
-        if a[cconv] == "true" && matches!(a[cc], "dissipation" | "displacement" | "rupture") {
+        if a[cconv] == "true" && matches!(a[cc].as_str(), "dissipation" | "displacement" | "rupture") {
             flag = false;
         }
     }
