@@ -519,7 +519,8 @@ pub struct SolverConfig {
     /// Under `path_following = "dissipation"`: the applied displacement U (mm, ≥ 0) from which
     /// dissipation control runs even if no attempt failed (0 = from the start; from an elastic
     /// state each increment then begins with a displacement step). Default: none, the switch
-    /// comes at the first failed attempt.
+    /// comes at the first failed attempt. It sets the first switch only: after a resumption
+    /// from rest under displacement control the stepper switches again at a failed attempt.
     #[serde(default)]
     pub dissipation_from: Option<f64>,
     /// Stall acceptance (-): when every Newton phase (consistent, secant, consistent, secant)

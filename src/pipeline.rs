@@ -642,8 +642,11 @@ pub fn run_load_steps_from(
                 .solver
                 .dissipation_from
                 .is_some_and(|u| committed >= u * (1.0 - 1e-12))
+            && world.resource::<PathFollowingStats>().switched_at_mm.is_none()
         {
-            // solver.dissipation_from reached: dissipation control from here on.
+            // solver.dissipation_from reached: dissipation control from here on. (Only the
+            // first switch: a resumption from rest under displacement control, after the stepper
+            // has switched once, switches again at its first failed attempt.)
             st.tau = Some(DissipationStepSize::new(switch_to_dissipation(world, &case, committed)));
             continue;
         }

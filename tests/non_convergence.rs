@@ -39,7 +39,8 @@
 //! after a quiet relaxation step) is of the control the rule names, a displacement one to the
 //! committed U plus ΔU_min bit for bit, and a rejected displacement resumption is followed by
 //! dissipation-controlled attempts; both kinds occur; the termination is the second case's,
-//! naming the Newton limit. (Before the rule, every resumption was under dissipation control:
+//! naming the Newton limit. The same with `solver.dissipation_from = 0` (dissipation control
+//! from the start), which sets the first switch only. (Before the rule, every resumption was under dissipation control:
 //! on the DNT without transverse cracks those attempts found only far roots, and the run
 //! cycled for 40 minutes; README "Mechanism suppression".)
 
@@ -312,7 +313,23 @@ fn a_relaxation_at_rest_names_the_failing_loading_attempt() {
 
 #[test]
 fn a_failed_resumption_from_rest_is_followed_by_displacement_control() {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("non_convergence_relaxation_dissipation");
+    check_resumptions_from_rest(None);
+}
+
+/// The same with `solver.dissipation_from = 0` (dissipation control from the start): that
+/// setting makes the first switch only, so a resumption from rest under displacement control
+/// is not switched back at once.
+#[test]
+fn a_resumption_under_displacement_control_holds_with_dissipation_from_set() {
+    check_resumptions_from_rest(Some(0.0));
+}
+
+fn check_resumptions_from_rest(dissipation_from: Option<f64>) {
+    let name = match dissipation_from {
+        None => "non_convergence_relaxation_dissipation".to_string(),
+        Some(u) => format!("non_convergence_relaxation_dissipation_from_{u}"),
+    };
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
     let case_path = write_case(&dir);
@@ -325,6 +342,9 @@ fn a_failed_resumption_from_rest_is_followed_by_displacement_control() {
     solver.insert("path_following".into(), "dissipation".into());
     solver.insert("viscosity".into(), 0.6.into());
     solver.insert("relaxation_steps".into(), 5.into());
+    if let Some(u) = dissipation_from {
+        solver.insert("dissipation_from".into(), u.into());
+    }
     std::fs::write(&case_path, toml::to_string(&t).expect("serialises")).expect("case written");
     let case = CaseConfig::load(&case_path).expect("written case loads");
     let out = dir.join("out");
