@@ -434,6 +434,13 @@ impl Stepper {
             resumed_under_dissipation: false,
         }
     }
+
+    /// After a converged loading increment (displacement or dissipation control): the
+    /// relaxation count and the failed-resumption flag start again.
+    fn loading_converged(&mut self) {
+        self.relax_steps = 0;
+        self.resumed_under_dissipation = false;
+    }
 }
 
 /// [`run_load_steps`] from a given stepper state (`None`: the start of the run), with
@@ -612,8 +619,7 @@ pub fn run_load_steps_from(
                         st.du = (st.du * 1.5).min(du_max);
                     }
                     st.tau = Some(step);
-                    st.relax_steps = 0;
-                    st.resumed_under_dissipation = false;
+                    st.loading_converged();
                 }
                 Err(eq) if eq.interrupted() => continue,
                 Err(eq) => {
@@ -658,8 +664,7 @@ pub fn run_load_steps_from(
                 if easy_increment(world, case.solver.easy_iterations) {
                     st.du = (st.du * 1.5).min(du_max);
                 }
-                st.relax_steps = 0;
-                st.resumed_under_dissipation = false;
+                st.loading_converged();
             }
             Err(eq) if eq.interrupted() => continue,
             Err(eq) => {

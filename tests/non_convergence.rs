@@ -53,8 +53,9 @@ use afem::pipeline::Termination;
 use afem::resources::{History, Measures};
 use afem::run::{run_case, RunOptions};
 
-/// Writes the failing case next to the test's scratch directory and returns its path.
-fn write_case(dir: &Path) -> PathBuf {
+/// Writes the failing case into `dir` and returns its path; `solver` entries are set after the
+/// crippled solver's own (and may override them).
+fn write_case(dir: &Path, solver_settings: &[(&str, toml::Value)]) -> PathBuf {
     let root = afem::source_root();
     let text =
         std::fs::read_to_string(root.join("assets/verification/cut_ply_delamination.toml")).expect("asset readable");
@@ -75,6 +76,9 @@ fn write_case(dir: &Path) -> PathBuf {
     // Plain displacement control (the case file switches to dissipation control at the first
     // failed attempt): the stop under test is the displacement stepper's.
     solver.insert("path_following".into(), "displacement".into());
+    for (k, v) in solver_settings {
+        solver.insert((*k).into(), v.clone());
+    }
     let load = t.get_mut("load").and_then(|v| v.as_table_mut()).expect("[load] table");
     load.insert("min_increment_fraction".into(), 0.75.into());
     let path = dir.join("case.toml");
@@ -118,8 +122,9 @@ fn read_attempts(out: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     (header, rows)
 }
 
-fn scratch_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("non_convergence");
+/// An empty scratch directory `name` under the tests' temporary directory.
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
     dir
@@ -147,8 +152,8 @@ fn expected(m: &Measures, column: &str) -> Option<f64> {
 
 #[test]
 fn stops_with_exit_code_3_and_keeps_a_complete_history() {
-    let dir = scratch_dir();
-    let case_path = write_case(&dir);
+    let dir = scratch_dir("non_convergence");
+    let case_path = write_case(&dir, &[]);
     let out = dir.join("out");
     let summary = run_stopping_early(&case_path, &out);
 
@@ -288,10 +293,8 @@ fn stops_with_exit_code_3_and_keeps_a_complete_history() {
 
 #[test]
 fn a_relaxation_at_rest_names_the_failing_loading_attempt() {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("non_convergence_relaxation");
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    let mut case = CaseConfig::load(&write_case(&dir)).expect("written case loads");
+    let dir = scratch_dir("non_convergence_relaxation");
+    let mut case = CaseConfig::load(&write_case(&dir, &[])).expect("written case loads");
     case.solver.viscosity = 0.6;
     case.solver.relaxation_steps = 5;
     let opts = RunOptions::in_memory(1);
@@ -329,23 +332,16 @@ fn check_resumptions_from_rest(dissipation_from: Option<f64>) {
         None => "non_convergence_relaxation_dissipation".to_string(),
         Some(u) => format!("non_convergence_relaxation_dissipation_from_{u}"),
     };
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    let case_path = write_case(&dir);
-    let text = std::fs::read_to_string(&case_path).expect("case readable");
-    let mut t: toml::Table = toml::from_str(&text).expect("case is TOML");
-    let solver = t
-        .get_mut("solver")
-        .and_then(|v| v.as_table_mut())
-        .expect("[solver] table");
-    solver.insert("path_following".into(), "dissipation".into());
-    solver.insert("viscosity".into(), 0.6.into());
-    solver.insert("relaxation_steps".into(), 5.into());
+    let dir = scratch_dir(&name);
+    let mut settings: Vec<(&str, toml::Value)> = vec![
+        ("path_following", "dissipation".into()),
+        ("viscosity", 0.6.into()),
+        ("relaxation_steps", 5.into()),
+    ];
     if let Some(u) = dissipation_from {
-        solver.insert("dissipation_from".into(), u.into());
+        settings.push(("dissipation_from", u.into()));
     }
-    std::fs::write(&case_path, toml::to_string(&t).expect("serialises")).expect("case written");
+    let case_path = write_case(&dir, &settings);
     let case = CaseConfig::load(&case_path).expect("written case loads");
     let out = dir.join("out");
     let summary = run_stopping_early(&case_path, &out);
