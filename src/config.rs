@@ -495,8 +495,12 @@ pub struct SolverConfig {
     /// Relaxation at the smallest step (-, default 0 = off; needs `viscosity` > 0): when an
     /// attempt fails at the smallest step, hold U and take pseudo-time steps of ΔU_min/U_max, at
     /// most this many in a row, so that an unstable crack advances gradually under the viscous
-    /// term and the load drops at fixed displacement; loading resumes once a step is quiet (no
-    /// insertion, load steady to 0.1 %).
+    /// term and the load drops at fixed displacement. A failed step halves the pseudo-time step
+    /// (down to 1/1024 of it), a converged one doubles it back towards ΔU_min/U_max, and a quiet
+    /// one (no insertion, load steady to 0.1 %) doubles it on, up to 1024 ΔU_min/U_max
+    /// (`pipeline::MAX_RELAXATION_DT`): loading resumes after a quiet step of that length, where
+    /// the viscous term is 1/1024 of the smallest loading step's, or when a step longer than
+    /// ΔU_min/U_max fails (the state before it, quiet, is then the rest).
     #[serde(default)]
     pub relaxation_steps: usize,
     /// Path following (default "displacement"): "dissipation" switches to dissipation control

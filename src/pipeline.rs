@@ -242,6 +242,12 @@ pub const DISSIPATION_EASY_FACTOR: usize = 2;
 /// Smallest pseudo-time step of relaxation, as a fraction of ΔU_min/U_max (ten halvings).
 pub const MIN_RELAXATION_DT: f64 = 1.0 / 1024.0;
 
+/// Largest pseudo-time step of relaxation, as a fraction of ΔU_min/U_max (ten doublings). A
+/// relaxation comes to rest only in a quiet step of this length, whose viscous coefficient
+/// ζ = η/Δt is 1/1024 of the smallest loading step's: ~2 N/mm³ on the DNT (η = 0.6 N/mm³,
+/// ΔU_min = 3.1e-4 mm), against an interface stiffness of 5.9e4 N/mm³.
+pub const MAX_RELAXATION_DT: f64 = 1024.0;
+
 /// Relaxation steps taken (pseudo-time steps at fixed U, `solver.relaxation_steps`).
 #[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct RelaxationSteps(pub usize);
@@ -441,6 +447,29 @@ impl Stepper {
         self.relax_steps = 0;
         self.resumed_under_dissipation = false;
     }
+
+    /// The relaxation at fixed U has come to rest: loading resumes at the smallest step. Under
+    /// dissipation control it resumes at τ₀/16, unless a resumption from rest failed that way
+    /// already with no loading increment or rupture step converged since: then under
+    /// displacement control, as at the start of the run (the next failed attempt switches again,
+    /// with a τ₀ from the state at rest). A state at rest after a partial cascade may reload
+    /// nearly elastically, and its dissipation steps then find only far roots: the DNT without
+    /// transverse cracks cycled between such refused attempts (predictor |δU| 0.20 mm above the
+    /// cap, or ΔU = −0.49 mm) and quiet relaxation steps, ~300 Newton iterations a cycle, for 40
+    /// minutes. Where the state at rest still dissipates as it reloads (ruptures one by one, the
+    /// DNT without delamination), dissipation control brackets them with fewer iterations than
+    /// displacement steps do (measured: 2 631 against 3 785 to U_max).
+    fn resume_from_rest(&mut self, du_min: f64) {
+        self.relax = None;
+        self.du = du_min;
+        match self.tau.as_mut() {
+            Some(t) if !self.resumed_under_dissipation => {
+                t.restart();
+                self.resumed_under_dissipation = true;
+            }
+            _ => self.tau = None,
+        }
+    }
 }
 
 /// [`run_load_steps`] from a given stepper state (`None`: the start of the run), with
@@ -477,7 +506,11 @@ pub fn run_load_steps_from(
             // dt·ΔU_min/U_max: the viscous regularisation lets an unstable crack or rupture cascade
             // advance gradually, and the load drops at fixed displacement. A failed step halves
             // dt (a stiffer viscous term, ζ = η/Δt) down to 1/1024; a converged one doubles it
-            // back towards 1.
+            // back towards 1, and a quiet one (no insertion round, load steady to 0.1 %) doubles
+            // it on up to MAX_RELAXATION_DT, where a quiet step is the rest: at the loading
+            // steps' ζ a quiet step is a slow creep, not yet the rate-independent state (the DNT
+            // without transverse cracks, declared at rest at dt = 1, lost another 19 MPa over
+            // its next 20 displacement steps of ΔU_min as its delamination crept on).
             let committed = world.resource::<LoadState>().committed;
             let f_before = last_reaction_force(world);
             {
@@ -499,6 +532,13 @@ pub fn run_load_steps_from(
                 // Abandoned on Ctrl-C: the loop top stops at the last converged increment.
                 Err(eq) if eq.interrupted() => continue,
                 Err(eq) => {
+                    if push == 0.0 && relax_dt > 1.0 {
+                        // A step longer than the loading steps' (taken only after quiet ones)
+                        // that fails: no rate-independent rest within one long step from here.
+                        // The committed state, quiet at dt/2, is the rest.
+                        st.resume_from_rest(du_min);
+                        continue;
+                    }
                     let relax_dt = relax_dt * 0.5;
                     st.relax = Some(Relaxation { dt: relax_dt, push });
                     if relax_dt < MIN_RELAXATION_DT * (1.0 - 1e-12) {
@@ -527,36 +567,26 @@ pub fn run_load_steps_from(
                 }
             }
             let pushed = push > 0.0;
+            let eq = world.resource::<Equilibrium>().clone();
+            let f_after = last_reaction_force(world);
+            let quiet = !pushed && eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12);
+            // Quiet: on to longer steps (past 1, the loading steps' pseudo-time step); not
+            // quiet: back towards 1, or held where a longer step went on creeping.
+            let dt = if quiet {
+                2.0 * relax_dt
+            } else if relax_dt > 1.0 {
+                relax_dt
+            } else {
+                (2.0 * relax_dt).min(1.0)
+            };
             st.relax = Some(Relaxation {
-                dt: (relax_dt * 2.0).min(1.0),
+                dt: dt.min(MAX_RELAXATION_DT),
                 push: 0.0,
             });
             st.relax_steps += 1;
-            let eq = world.resource::<Equilibrium>().clone();
-            let f_after = last_reaction_force(world);
-            // Quiet (no insertion round, load steady to 0.1 %): the relaxation has come to rest,
-            // and loading resumes at the smallest step. Under dissipation control it resumes at
-            // τ₀/16, unless a resumption from rest failed that way already with no loading
-            // increment or rupture step converged since: then under displacement control, as at
-            // the start of the run (the next failed attempt switches again, with a τ₀ from the
-            // state at rest). A state at rest after a partial cascade may reload nearly
-            // elastically, and its dissipation steps then find only far roots: the DNT without
-            // transverse cracks cycled between such refused attempts (predictor |δU| 0.20 mm
-            // above the cap, or ΔU = −0.49 mm) and quiet relaxation steps, ~300 Newton
-            // iterations a cycle, for 40 minutes. Where the state at rest still dissipates as it
-            // reloads (ruptures one by one, the DNT without delamination), dissipation control
-            // brackets them with fewer iterations than displacement steps do (measured: 2 631
-            // against 3 785 to U_max).
-            if !pushed && eq.rounds <= 1 && (f_after - f_before).abs() <= 1e-3 * f_before.abs().max(1e-12) {
-                st.relax = None;
-                st.du = du_min;
-                match st.tau.as_mut() {
-                    Some(t) if !st.resumed_under_dissipation => {
-                        t.restart();
-                        st.resumed_under_dissipation = true;
-                    }
-                    _ => st.tau = None,
-                }
+            // A quiet step at the longest pseudo-time step: the relaxation has come to rest.
+            if quiet && relax_dt >= MAX_RELAXATION_DT * (1.0 - 1e-12) {
+                st.resume_from_rest(du_min);
             }
             if st.relax_steps > case.solver.relaxation_steps {
                 // A quiet last step: the relaxation came to rest, and it is the loading attempts

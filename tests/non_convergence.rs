@@ -22,12 +22,14 @@
 //! rejected attempt that stopped the run, with the Newton limit as its failure.
 //!
 //! Second case: the same crippled solver with the viscous relaxation at fixed U configured
-//! (`solver.viscosity = 0.6`, `solver.relaxation_steps = 5`). After the failed smallest step
-//! each relaxation step comes to rest at once (one iteration, no damage round, the load steady:
-//! the stepper's "quiet" rule), loading resumes at the smallest step and fails again. The run
-//! must stop after the limit, and its termination must say that the loading attempts fail, with
-//! the Newton limit, not that the relaxation does not settle (the relaxation steps counted in
-//! `attempts.csv` and the summary equal the count the message gives).
+//! (`solver.viscosity = 0.6`, `solver.relaxation_steps = 65`). After the failed smallest step
+//! every relaxation step is quiet (one iteration, no damage round, the load steady: the
+//! stepper's "quiet" rule), and a relaxation comes to rest in its 11th, the first at the longest
+//! pseudo-time step (dt = 1, 2, …, 1024 ΔU_min/U_max: `afem::pipeline::MAX_RELAXATION_DT`);
+//! loading resumes at the smallest step and fails again. The run must stop after the limit, in
+//! the sixth relaxation, at rest, and its termination must say that the loading attempts fail,
+//! with the Newton limit, not that the relaxation does not settle (the relaxation steps counted
+//! in `attempts.csv` and the summary equal the count the message gives).
 //!
 //! Third case: the second under dissipation control (`solver.path_following = "dissipation"`,
 //! the load stepping of DESIGN.md 5: displacement control until an attempt fails, then path
@@ -35,8 +37,9 @@
 //! control at τ₀/16; when that resumption fails down to the smallest step, and no loading
 //! increment or rupture step has converged since, the next resumption is a displacement step of ΔU_min, as at
 //! the start of the run, whose failure switches to dissipation control again. Asserted from
-//! `attempts.csv`, walking the attempts with that rule: every resumption (the attempt right
-//! after a quiet relaxation step) is of the control the rule names, a displacement one to the
+//! `attempts.csv`, walking the attempts with that rule: every relaxation before a resumption
+//! is STEPS_TO_REST converged steps; every resumption (the attempt right
+//! after a relaxation step) is of the control the rule names, a displacement one to the
 //! committed U plus ΔU_min bit for bit, and a rejected displacement resumption is followed by
 //! dissipation-controlled attempts; both kinds occur; the termination is the second case's,
 //! naming the Newton limit. The same with `solver.dissipation_from = 0` (dissipation control
@@ -52,6 +55,12 @@ use afem::output::HISTORY_COLUMNS;
 use afem::pipeline::Termination;
 use afem::resources::{History, Measures};
 use afem::run::{run_case, RunOptions};
+
+/// Quiet relaxation steps to rest: dt doubles from 1 to `MAX_RELAXATION_DT` = 1024 (×ΔU_min/U_max).
+const STEPS_TO_REST: usize = 11;
+
+/// The relaxation budget: six relaxations to rest, the last of which ends the run.
+const RELAXATION_BUDGET: usize = 6 * STEPS_TO_REST - 1;
 
 /// Writes the failing case into `dir` and returns its path; `solver` entries are set after the
 /// crippled solver's own (and may override them).
@@ -295,8 +304,13 @@ fn stops_with_exit_code_3_and_keeps_a_complete_history() {
 fn a_relaxation_at_rest_names_the_failing_loading_attempt() {
     let dir = scratch_dir("non_convergence_relaxation");
     let mut case = CaseConfig::load(&write_case(&dir, &[])).expect("written case loads");
+    assert_eq!(
+        2f64.powi(STEPS_TO_REST as i32 - 1),
+        afem::pipeline::MAX_RELAXATION_DT,
+        "steps to rest"
+    );
     case.solver.viscosity = 0.6;
-    case.solver.relaxation_steps = 5;
+    case.solver.relaxation_steps = RELAXATION_BUDGET;
     let opts = RunOptions::in_memory(1);
     let o = run_case(&case, &opts, |_| {}).expect("the run stops cleanly");
     let Termination::NoConvergence(msg) = &o.termination else {
@@ -336,7 +350,7 @@ fn check_resumptions_from_rest(dissipation_from: Option<f64>) {
     let mut settings: Vec<(&str, toml::Value)> = vec![
         ("path_following", "dissipation".into()),
         ("viscosity", 0.6.into()),
-        ("relaxation_steps", 5.into()),
+        ("relaxation_steps", (RELAXATION_BUDGET as i64).into()),
     ];
     if let Some(u) = dissipation_from {
         settings.push(("dissipation_from", u.into()));
@@ -365,9 +379,22 @@ fn check_resumptions_from_rest(dissipation_from: Option<f64>) {
     // control and cleared by a converged loading increment or rupture step.
     let mut flag = false;
     let (mut by_dissipation, mut by_displacement, mut switched_again) = (0, 0, 0);
+    // Consecutive relaxation steps before each resumption: every one quiet and converged, so a
+    // rest takes STEPS_TO_REST of them (one, before the rest waited for the longest step).
+    let mut relaxing = 0;
     for k in 1..attempts.len() {
         let (prev, a) = (&attempts[k - 1], &attempts[k]);
-        let resumption = prev[cc] == "relaxation" && prev[cconv] == "true" && a[cc] != "relaxation";
+        if prev[cc] == "relaxation" {
+            assert_eq!(prev[cconv], "true", "attempt {}: {prev:?}", k - 1);
+            relaxing += 1;
+        }
+        if a[cc] != "relaxation" && relaxing > 0 {
+            assert_eq!(relaxing, STEPS_TO_REST, "relaxation steps before attempt {k}");
+            relaxing = 0;
+        }
+        // (A relaxation step that fails goes on relaxing at half the step, unless it was longer
+        // than the loading steps': then it is the rest too.)
+        let resumption = prev[cc] == "relaxation" && a[cc] != "relaxation";
         if resumption && !flag {
             assert_eq!(
                 a[cc], "dissipation",
@@ -402,7 +429,7 @@ fn check_resumptions_from_rest(dissipation_from: Option<f64>) {
     assert!(by_displacement >= 1, "no resumption under displacement control");
     assert!(switched_again >= 1, "no switch after a resumption");
     assert!(
-        by_dissipation + by_displacement >= case.solver.relaxation_steps,
+        by_dissipation + by_displacement >= (case.solver.relaxation_steps + 1) / STEPS_TO_REST - 1,
         "{by_dissipation} + {by_displacement} resumptions"
     );
     let _ = std::fs::remove_dir_all(&dir);
