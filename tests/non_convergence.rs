@@ -388,13 +388,12 @@ fn check_resumptions_from_rest(dissipation_from: Option<f64>) {
             assert_eq!(prev[cconv], "true", "attempt {}: {prev:?}", k - 1);
             relaxing += 1;
         }
-        if a[cc] != "relaxation" && relaxing > 0 {
+        // A resumption: the first attempt after a relaxation.
+        let resumption = a[cc] != "relaxation" && relaxing > 0;
+        if resumption {
             assert_eq!(relaxing, STEPS_TO_REST, "relaxation steps before attempt {k}");
             relaxing = 0;
         }
-        // (A relaxation step that fails goes on relaxing at half the step, unless it was longer
-        // than the loading steps': then it is the rest too.)
-        let resumption = prev[cc] == "relaxation" && a[cc] != "relaxation";
         if resumption && !flag {
             assert_eq!(
                 a[cc], "dissipation",
