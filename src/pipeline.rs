@@ -404,7 +404,9 @@ fn attempt_increment(
 /// ([`DISSIPATION_EASY_FACTOR`]; not on the step right after a halving; keeping the next |ΔU|
 /// under five largest displacement steps), and the run stops when τ falls
 /// below τ₀/64 (then relaxation at fixed U, if configured, is the last resort). From an elastic
-/// state the increment starts with a displacement step instead (see `solve_equilibrium`).
+/// state the increment starts with a displacement step instead (see `solve_equilibrium`). A
+/// dissipation step that converges past U_max is refused, and a displacement step to U_max ends
+/// the run there (every run that reaches U_max ends at it exactly).
 pub fn run_load_steps(world: &mut World, on_increment: impl FnMut(&World)) -> Termination {
     run_load_steps_from(world, None, on_increment, |_, _, _| {})
 }
@@ -491,6 +493,10 @@ pub fn run_load_steps_from(
     let mut seen = world.resource::<History>().rows.len();
     // Why the last loading attempt at the smallest step failed (for the relaxation's end).
     let mut smallest_step_failure: Option<String> = None;
+    // The last dissipation step converged past U_max and was refused: the next attempt is a
+    // displacement step to U_max. (Not in the stepper's saved state: a resumed run takes the
+    // refused step again and refuses it again.)
+    let mut finish_at_max = false;
     loop {
         let rows = world.resource::<History>().rows.len();
         if rows != seen {
@@ -613,21 +619,37 @@ pub fn run_load_steps_from(
         }
         if let Some(mut step) = st.tau {
             let t = step.tau;
-            // One dissipation-controlled increment: Newton finds U with it (or, from an elastic
-            // state, a displacement step of du whose damage rounds keep the constraint).
-            {
-                let mut l = world.resource_mut::<LoadState>();
-                l.applied = committed;
-                l.dissipation_step = Some(t);
-                l.displacement_target = (committed + st.du).min(case.load.max_displacement);
-                l.pseudo_dt = st.du / case.load.max_displacement;
-            }
-            let result = attempt_increment(world, "dissipation", &case, &mut on_increment);
-            {
+            let result = if finish_at_max {
+                // The last dissipation step converged past U_max and was refused: a displacement
+                // step to U_max ends the run there. If it fails, it counts as a failed
+                // dissipation step (τ halved), and the stepper goes on from the committed state.
+                finish_at_max = false;
+                world.resource_mut::<LoadState>().applied = case.load.max_displacement;
+                match attempt_increment(world, "displacement", &case, &mut on_increment) {
+                    Ok(true) => return Termination::LoadDrop,
+                    Ok(false) => {
+                        st.loading_converged();
+                        continue;
+                    }
+                    Err(eq) => Err(eq),
+                }
+            } else {
+                // One dissipation-controlled increment: Newton finds U with it (or, from an
+                // elastic state, a displacement step of du whose damage rounds keep the
+                // constraint).
+                {
+                    let mut l = world.resource_mut::<LoadState>();
+                    l.applied = committed;
+                    l.dissipation_step = Some(t);
+                    l.displacement_target = (committed + st.du).min(case.load.max_displacement);
+                    l.pseudo_dt = st.du / case.load.max_displacement;
+                }
+                let result = attempt_increment(world, "dissipation", &case, &mut on_increment);
                 let mut l = world.resource_mut::<LoadState>();
                 l.dissipation_step = None;
                 l.pseudo_dt = 0.0;
-            }
+                result
+            };
             let fell_back = world.resource::<Equilibrium>().fell_back_to_displacement;
             match result {
                 Ok(drop) => {
@@ -652,6 +674,7 @@ pub fn run_load_steps_from(
                     st.loading_converged();
                 }
                 Err(eq) if eq.interrupted() => continue,
+                Err(eq) if eq.past_max_displacement => finish_at_max = true,
                 Err(eq) => {
                     let smallest = step.failed();
                     st.tau = Some(step);

@@ -268,6 +268,12 @@ pub struct Equilibrium {
     /// Fibre ruptures of the attempt when it failed (0 if it converged or ruptured nothing): the
     /// stepper tells an unstable rupture cascade from other non-convergence by it.
     pub ruptures_at_failure: usize,
+    /// Under dissipation control: the attempt converged at a U past `load.max_displacement` and
+    /// was refused for that alone; the stepper ends the run with a displacement step to U_max.
+    /// (Not saved in the checkpoint: it concerns only the attempt just refused, which a resumed
+    /// run takes again.)
+    #[serde(skip)]
+    pub past_max_displacement: bool,
 }
 
 impl Equilibrium {

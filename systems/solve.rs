@@ -583,6 +583,19 @@ pub fn solve_equilibrium(world: &mut World) {
                 world.insert_resource(eq);
                 return;
             }
+            // A step that converged past U_max: the run is to end at U_max, which a
+            // displacement step from the committed state reaches (the stepper takes it).
+            let u_max = world.resource::<Case>().0.load.max_displacement;
+            if l.applied > u_max * (1.0 + 1e-12) {
+                eq.past_max_displacement = true;
+                eq.failure = Some(format!(
+                    "dissipation control: the step converged at U = {:.6e} mm, past U_max = {u_max} mm \
+                     (refused: a displacement step to U_max ends the run)",
+                    l.applied
+                ));
+                world.insert_resource(eq);
+                return;
+            }
         }
         eq.converged = true;
         world.insert_resource(eq);

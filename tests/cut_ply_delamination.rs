@@ -55,7 +55,8 @@
 //! and plain displacement control stops there on most meshes. The case follows the path (DESIGN.md
 //! 5): from the first failed attempt, dissipation control with at most 0.2 mJ per increment
 //! (`solver.max_dissipation_step`), so that every mesh here reaches U_max with about 40 plateau
-//! increments; every step's τ is checked against that cap.
+//! increments; every step's τ is checked against that cap, and every run ends at U_max itself
+//! (DESIGN.md 5: "stop … at U_max"; to 1e-12), where a last dissipation step would pass it.
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
@@ -273,16 +274,26 @@ fn reference_values_are_the_q11_ones() {
 #[test]
 fn every_mesh_reaches_the_plateau_and_grows_several_mm() {
     let (_, runs) = runs();
-    let cap = CaseConfig::load(&case_path())
-        .expect("case loads")
+    let case = CaseConfig::load(&case_path()).expect("case loads");
+    let cap = case
         .solver
         .max_dissipation_step
         .expect("the case caps its dissipation steps");
+    let u_max = case.load.max_displacement;
     for m in runs {
         assert_eq!(
             m.termination,
             Termination::ReachedMaxDisplacement,
             "nx {}: the run must reach U_max",
+            m.nx
+        );
+        // It ends at U_max itself: a dissipation step past it is refused, and a displacement
+        // step to U_max ends the run (the stepper's rule; before it the last step went on to
+        // 0.6216 mm on the case's own mesh).
+        let u_end = m.rows.last().unwrap().applied_displacement_mm;
+        assert!(
+            (u_end - u_max).abs() <= 1e-12 * u_max,
+            "nx {}: the run ended at U = {u_end} mm, not at U_max = {u_max} mm",
             m.nx
         );
         let a = m.rows.last().unwrap().delaminated_area_mm2 / WIDTH;
