@@ -340,6 +340,19 @@ pub enum PathFollowing {
     Dissipation,
 }
 
+/// Where a secant phase starts after a failed consistent phase (`solver.secant_start`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SecantStart {
+    /// The Newton sequence's start (the committed state and the load of the attempt).
+    #[default]
+    Start,
+    /// The consistent phase's last iterate.
+    Last,
+    /// The consistent phase's iterate of the smallest relative residual.
+    Best,
+}
+
 /// Stress used by the growth check of an element across a crack tip.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -610,6 +623,15 @@ pub struct SolverConfig {
     /// the path through the model moves with them (README, "Performance").
     #[serde(default)]
     pub energy_lookahead: bool,
+    /// Where the secant phase of a Newton sequence whose consistent phase failed starts:
+    /// `"start"` (default), the sequence's own start; `"last"`, the consistent phase's last
+    /// iterate; `"best"`, its iterate of the smallest relative residual (both when the iterate
+    /// did not run away and its relative residual is below 1, else the start). From an iterate
+    /// of the consistent phase the cohesive points that failed during it stay failed in the
+    /// secant phase's first iterate, so a front of failing points is not resolved twice. The
+    /// path through the model moves with it (README, "Performance").
+    #[serde(default)]
+    pub secant_start: SecantStart,
 }
 
 fn default_secant_factor_reuse() -> usize {
@@ -663,6 +685,7 @@ impl Default for SolverConfig {
             secant_factor_reuse: default_secant_factor_reuse(),
             two_domains: false,
             energy_lookahead: false,
+            secant_start: SecantStart::Start,
             stall_tolerance: None,
             cascade_tolerance: None,
             viscosity: 0.0,

@@ -164,6 +164,10 @@ pub struct Summary {
     /// from the restart).
     #[serde(default)]
     pub energy_lookaheads: usize,
+    /// Secant phases started from an iterate of the failed consistent phase before them
+    /// (`solver.secant_start`; counted from the process's start, as the look-aheads).
+    #[serde(default)]
+    pub secant_restarts: usize,
     /// Relaxation steps at fixed U taken (`solver.relaxation_steps`).
     pub relaxation_steps: usize,
     /// Rupture steps taken (viscous ΔU_min steps through a fibre-rupture cascade).
@@ -299,6 +303,7 @@ pub fn summarize(world: &bevy_ecs::world::World, report: &ModelReport, terminati
         secant_extrapolations: world.resource::<crate::systems::solve::SecantExtrapolations>().0,
         chord_steps: world.resource::<crate::systems::solve::ChordSteps>().0,
         energy_lookaheads: world.resource::<crate::systems::solve::EnergyLookaheads>().0,
+        secant_restarts: world.resource::<crate::systems::solve::SecantRestarts>().0,
         runaway_iterates: world.resource::<crate::systems::solve::RunawayIterates>().0,
         drag_retries: world.resource::<crate::systems::solve::DragRetries>().0,
         relaxation_steps: world.resource::<crate::pipeline::RelaxationSteps>().0,

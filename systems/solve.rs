@@ -89,6 +89,12 @@ pub struct ChordSteps(pub usize);
 #[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct EnergyLookaheads(pub usize);
 
+/// Secant phases started from an iterate of the failed consistent phase before them
+/// (`solver.secant_start` = "last" or "best") instead of from the Newton sequence's start, over
+/// the run, all attempts.
+#[derive(Resource, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct SecantRestarts(pub usize);
+
 /// The run-level ledgers of the Newton phases, one resource each, taken together: the residual
 /// scale, the best iterate, and the counters of stalls, cycles, extrapolations, runaways, drag
 /// retries and chord steps. Both places that keep what an attempt changes besides the model
@@ -120,6 +126,9 @@ pub struct SolveLedgers {
     /// counts them from its restart.
     #[serde(skip)]
     pub lookaheads: EnergyLookaheads,
+    /// [`SecantRestarts`]. Not in the restart file either (counted from the restart).
+    #[serde(skip)]
+    pub secant_restarts: SecantRestarts,
 }
 
 impl SolveLedgers {
@@ -136,6 +145,7 @@ impl SolveLedgers {
             drag_retries: *world.resource::<DragRetries>(),
             chords: *world.resource::<ChordSteps>(),
             lookaheads: *world.resource::<EnergyLookaheads>(),
+            secant_restarts: *world.resource::<SecantRestarts>(),
         }
     }
 
@@ -151,6 +161,7 @@ impl SolveLedgers {
         world.insert_resource(self.drag_retries);
         world.insert_resource(self.chords);
         world.insert_resource(self.lookaheads);
+        world.insert_resource(self.secant_restarts);
     }
 }
 
@@ -673,6 +684,11 @@ type Trials = (
     Vec<Vec<crate::cohesive::CohesivePoint>>,
 );
 
+/// `solver.secant_start = "best"`: the consistent phase's iterate of the smallest relative
+/// residual so far (that residual and the state), kept while the phase runs.
+#[derive(Resource, Default)]
+struct ConsistentBest(Option<(f64, IterateState)>);
+
 /// A Newton iterate to come back to: the displacements, U and the cohesive trial states.
 struct IterateState {
     u: Vec<f64>,
@@ -1015,7 +1031,8 @@ fn newton_with_fallback(
     })
 }
 
-/// Consistent-tangent Newton; if it fails, the same attempt is restarted from the same point with
+/// Consistent-tangent Newton; if it fails, the same attempt is restarted from the same point (or,
+/// with `solver.secant_start`, from the consistent phase's best or last iterate) with
 /// secant stiffness on the softening branches of the cohesive laws (positive semi-definite,
 /// linearly convergent, allowed four times the iterations) to a relaxed residual of 1e-4, then
 /// finished with the consistent tangent (or, failing that, the secant) to the requested
@@ -1034,6 +1051,7 @@ fn newton_sequence(
         u: Vec::new(),
         applied: start.applied,
     });
+    world.insert_resource(ConsistentBest(None));
     debug_phase("consistent");
     let (it1, msg) = match newton(world, s, predictor, arc) {
         Ok(r) => return Ok(r),
@@ -1042,11 +1060,34 @@ fn newton_sequence(
     if msg == INTERRUPTED_FAILURE {
         return Err((it1, msg));
     }
+    // `solver.secant_start`: the consistent phase's last or best iterate, if it is usable.
+    let usable = msg != FALLBACK_TO_DISPLACEMENT;
+    let consistent_end = match s.secant_start {
+        crate::config::SecantStart::Start => None,
+        crate::config::SecantStart::Last => {
+            (usable && runaway_displacement(world).is_none() && world.resource::<LastResidual>().0 < 1.0)
+                .then(|| IterateState::save(world))
+        }
+        crate::config::SecantStart::Best => {
+            let best = world.remove_resource::<ConsistentBest>().and_then(|b| b.0);
+            best.filter(|(rel, _)| usable && *rel < 1.0).map(|(_, st)| st)
+        }
+    };
     start.restore(world);
     if msg == FALLBACK_TO_DISPLACEMENT {
         return Err((it1, msg));
     }
-    // Secant phase from the same start, to a relaxed residual (1e-4) or the requested one.
+    // Secant phase from the same start (or, with `solver.secant_start`, from the consistent
+    // phase's best or last iterate), to a relaxed residual (1e-4) or the requested one.
+    let predictor = match &consistent_end {
+        Some(end) => {
+            end.restore(world);
+            world.resource_mut::<SecantRestarts>().0 += 1;
+            debug_phase("secant from an iterate of the consistent phase");
+            false
+        }
+        None => predictor,
+    };
     let mut relaxed = s.clone();
     relaxed.max_iterations = 4 * s.max_iterations;
     relaxed.residual_tolerance = s.residual_tolerance.max(1e-4);
@@ -1346,6 +1387,17 @@ fn newton_iterations(
         // Under dissipation control the constraint must hold too (to 1 % of τ): the committed
         // state is itself an equilibrium, and the increment has to move off it.
         let constraint_ok = arc.is_none_or(|c| constraint_error(world, &c) <= 1e-2 * c.tau);
+        if constraint_ok
+            && s.secant_start == crate::config::SecantStart::Best
+            && !world.resource::<crate::resources::TangentMode>().secant
+            && runaway_displacement(world).is_none()
+            && world
+                .get_resource::<ConsistentBest>()
+                .is_some_and(|b| b.0.as_ref().is_none_or(|(r, _)| rel < *r))
+        {
+            let state = IterateState::save(world);
+            world.insert_resource(ConsistentBest(Some((rel, state))));
+        }
         if constraint_ok && s.stall_tolerance.is_some_and(|t| rel <= t) && rel < world.resource::<BestIterate>().rel {
             let u = world.resource::<Dofs>().u.clone();
             let applied = world.resource::<crate::resources::LoadState>().applied;
