@@ -1060,23 +1060,24 @@ fn newton_sequence(
     if msg == INTERRUPTED_FAILURE {
         return Err((it1, msg));
     }
-    // `solver.secant_start`: the consistent phase's last or best iterate, if it is usable.
-    let usable = msg != FALLBACK_TO_DISPLACEMENT;
-    let consistent_end = match s.secant_start {
-        crate::config::SecantStart::Start => None,
-        crate::config::SecantStart::Last => {
-            (usable && runaway_displacement(world).is_none() && world.resource::<LastResidual>().0 < 1.0)
-                .then(|| IterateState::save(world))
-        }
-        crate::config::SecantStart::Best => {
-            let best = world.remove_resource::<ConsistentBest>().and_then(|b| b.0);
-            best.filter(|(rel, _)| usable && *rel < 1.0).map(|(_, st)| st)
-        }
-    };
-    start.restore(world);
     if msg == FALLBACK_TO_DISPLACEMENT {
+        start.restore(world);
         return Err((it1, msg));
     }
+    // `solver.secant_start`: the consistent phase's last or best iterate, if it is usable (its
+    // relative residual below 1; the best one was kept only if it had not run away).
+    let consistent_end = match s.secant_start {
+        crate::config::SecantStart::Start => None,
+        crate::config::SecantStart::Last => (runaway_displacement(world).is_none()
+            && world.resource::<LastResidual>().0 < 1.0)
+            .then(|| IterateState::save(world)),
+        crate::config::SecantStart::Best => world
+            .remove_resource::<ConsistentBest>()
+            .and_then(|b| b.0)
+            .filter(|(rel, _)| *rel < 1.0)
+            .map(|(_, st)| st),
+    };
+    start.restore(world);
     // Secant phase from the same start (or, with `solver.secant_start`, from the consistent
     // phase's best or last iterate), to a relaxed residual (1e-4) or the requested one.
     let predictor = match &consistent_end {
